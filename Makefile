@@ -1,0 +1,23 @@
+# Quickstart: `make run` (the default experiment) and `make test`.
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: install run test clean
+
+install: $(STAMP)
+
+# constraints.txt pins every dependency (torch==2.13.0, the CPU build on this machine's disk).
+$(STAMP): pyproject.toml constraints.txt
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+run: install
+	$(VENV)/bin/copier-run
+
+test: install
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf $(VENV) *.egg-info

@@ -1,0 +1,33 @@
+# The default experiment: CoPiEr on Acrobot, the paper's split, interactive exchange, PG learners.
+# Every key is typed by copier_run/config.py (RunConfig); `copier-run --cfg job` prints the result.
+defaults:
+  - run_schema
+  - env: acrobot
+  - views: default      # the env's own split (env.default_views)
+  - learner: pg         # the learner of every view...
+  - learner_a: null     # ...unless learner_a= / learner_b= pick another for view A / B
+  - learner_b: null
+  - exchange: interactive
+  - _self_
+  - override hydra/job_logging: none
+
+method: copier
+seed: 0
+# The budget of one compared policy (CoPiEr splits it across its views). 200k steps on Acrobot
+# runs in a few minutes on 2 cores; the paper-scale budget is in experiment=control_table.
+total_timesteps: 200000
+lam: ${env.lam}         # per-env default, chosen by the sweep documented in the README
+lam_schedule: constant
+eval_episodes: 10
+eval_every: 10
+checkpoint_every: 10
+results_dir: results/runs
+
+hydra:
+  output_subdir: null   # the run's own .yaml/.json beside its CSV are the record
+  run:
+    dir: .
+  sweep:
+    dir: ${results_dir}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

@@ -1,0 +1,3 @@
+# The a2c learner for view B only; the other views keep learner=.
+defaults:
+  - /learner/a2c@_here_

@@ -1,0 +1,1 @@
+split: odd_even

@@ -1,0 +1,89 @@
+"""Checkpoints: every policy as an SB3 zip (weights and optimiser), plus the run's RNG and env state.
+
+Each checkpoint is a folder ``iter_<n>`` that is complete only once its ``COMPLETE`` marker exists;
+older ones are deleted after a newer one completes, so a kill at any moment leaves at least one
+complete checkpoint (or none before the first), never a half-written one that would be loaded.
+"""
+
+from __future__ import annotations
+
+import pickle
+import random
+import shutil
+from pathlib import Path
+
+import numpy as np
+import torch as th
+
+from copier_run import envs as envlib
+from copier_run.learners.aux import AuxOptimizer
+
+MARKER = "COMPLETE"
+
+
+def latest(root: Path) -> Path | None:
+    done = sorted(p for p in root.glob("iter_*") if (p / MARKER).exists()) if root.exists() else []
+    return done[-1] if done else None
+
+
+def _model_state(model) -> dict:
+    extra = {"num_timesteps": model.num_timesteps, "_n_updates": model._n_updates}
+    if hasattr(model, "baseline"):
+        extra["baseline_coeffs"] = model.baseline.coeffs
+    return extra
+
+
+def save(root: Path, iteration: int, agents, run_state: dict) -> Path:
+    """Write checkpoint ``iter_<iteration>`` for ``agents`` (runner.Agent) and extra run state."""
+    target = root / f"iter_{iteration:06d}"
+    if target.exists():
+        shutil.rmtree(target)
+    target.mkdir(parents=True)
+    state = {
+        "iteration": iteration,
+        "run": run_state,
+        "np_global": np.random.get_state(),
+        "py_random": random.getstate(),
+        "torch": th.get_rng_state(),
+        "agents": {},
+    }
+    for a in agents:
+        a.learner.model.save(target / f"{a.name}.zip")
+        state["agents"][a.name] = {
+            "model": _model_state(a.learner.model),
+            "aux_rng": a.learner.aux.rng.bit_generator.state,
+            "collector": a.collector.state(),
+            "envs": [envlib.get_state(e) for e in a.collector.envs],
+        }
+    with open(target / "state.pkl", "wb") as f:
+        pickle.dump(state, f)
+    (target / MARKER).write_text("ok\n")
+    for old in root.glob("iter_*"):
+        if old != target:
+            shutil.rmtree(old, ignore_errors=True)
+    return target
+
+
+def load(path: Path, agents) -> dict:
+    """Restore ``agents`` in place from checkpoint folder ``path``; returns the saved run state."""
+    with open(path / "state.pkl", "rb") as f:
+        state = pickle.load(f)
+    for a in agents:
+        s = state["agents"][a.name]
+        model = a.learner.model
+        wrapped = model.policy.optimizer
+        # SB3 loads optimiser state only into a real torch optimiser: unwrap while loading.
+        model.policy.optimizer = wrapped.optimizer if isinstance(wrapped, AuxOptimizer) else wrapped
+        model.set_parameters(str(path / f"{a.name}.zip"), exact_match=True, device="cpu")
+        model.policy.optimizer = wrapped
+        model.num_timesteps = s["model"]["num_timesteps"]
+        model._n_updates = s["model"]["_n_updates"]
+        if "baseline_coeffs" in s["model"]:
+            model.baseline.coeffs = s["model"]["baseline_coeffs"]
+        a.learner.aux.rng.bit_generator.state = s["aux_rng"]
+        a.collector.set_state(s["collector"])
+        a.collector.envs = [envlib.set_state(e, es) for e, es in zip(a.collector.envs, s["envs"])]
+    np.random.set_state(state["np_global"])
+    random.setstate(state["py_random"])
+    th.set_rng_state(state["torch"])
+    return state

@@ -1,0 +1,150 @@
+"""Structured configs: the schema that the YAML files under ``configs/`` are checked against.
+
+Hydra merges every YAML file and command-line override into these dataclasses, so a misspelt key
+or a value of the wrong type is rejected while composing, before anything runs or is written.
+Checks that need more than a type (index ranges, positivity, a registered env id) live in
+:func:`copier_run.validate.validate`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+
+
+class Method(str, Enum):
+    """What is trained: CoPiEr or one of the paper's baselines."""
+
+    copier = "copier"  # one policy per view, teaching each other
+    single = "single"  # one policy per view, each alone on the whole budget: "A (PG)", "B (PG)"
+    union = "union"  # one policy on data from every view, missing coordinates zeroed: "A (All)"
+    full = "full"  # one policy on the unsplit state: "A + B"
+
+
+class ExchangeMode(str, Enum):
+    interactive = "interactive"  # Algorithms 4-5: partner's action distribution on my states
+    trajectory = "trajectory"  # Algorithm 2: the better view's trajectories are demonstrations
+    none = "none"
+
+
+class AuxLoss(str, Enum):
+    kl = "kl"  # KL(partner || self) between output distributions
+    bc = "bc"  # negative log-likelihood of the partner's (or demonstrator's) action
+
+
+class LamSchedule(str, Enum):
+    constant = "constant"
+    linear = "linear"  # from lam at the first iteration to lam_final at the last
+
+
+@dataclass
+class EnvConfig:
+    """A gymnasium environment with a Box observation: the full state that views project."""
+
+    id: str = "Acrobot-v1"
+    #: the split used when ``views=default``: first_second, odd_even, full or thirds
+    default_views: str = "first_second"
+    #: per-env default weight of the auxiliary loss (top-level ``lam`` refers to it)
+    lam: float = 0.1
+    #: discount used by every learner on this env (None: the learner's own ``gamma``)
+    gamma: Optional[float] = None
+    #: keyword arguments for ``gymnasium.make``
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class ViewsConfig:
+    """Which coordinates of the full state each view observes.
+
+    ``split`` names a rule; explicit index lists ``a``, ``b`` (``c``, ``d``) give the coordinates
+    each view *keeps* and override the rule.
+    """
+
+    split: str = "default"
+    a: Optional[list[int]] = None
+    b: Optional[list[int]] = None
+    c: Optional[list[int]] = None
+    d: Optional[list[int]] = None
+
+
+@dataclass
+class LearnerConfig:
+    """One policy learner. ``algo`` picks the class; the rest are its hyper-parameters."""
+
+    algo: str = "pg"
+    n_steps: int = 256  # env steps per env per iteration (x n_envs = the batch)
+    n_envs: int = 8
+    learning_rate: float = 0.01
+    gamma: float = 0.99
+    gae_lambda: float = 1.0
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 10.0
+    batch_size: int = 64  # PPO minibatch
+    n_epochs: int = 10  # PPO epochs
+    clip_range: float = 0.2  # PPO
+    normalize_advantage: bool = True
+    net_arch: list[int] = field(default_factory=lambda: [64, 32])
+    activation: str = "tanh"
+    log_std_init: float = 0.0
+    ortho_init: bool = True
+    #: ridge coefficient of the linear feature baseline (pg only)
+    baseline_reg: float = 1e-5
+
+
+@dataclass
+class ExchangeConfig:
+    mode: ExchangeMode = ExchangeMode.interactive
+    loss: AuxLoss = AuxLoss.kl
+
+
+@dataclass
+class DiagnosticsConfig:
+    """Theorem 2 of the paper: confidence 1 - sigma, policy description length in bits."""
+
+    sigma: float = 0.05
+    #: |pi| in bits; None counts 32 bits per parameter of the policy network
+    policy_bits: Optional[float] = None
+
+
+@dataclass
+class RunConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    views: ViewsConfig = field(default_factory=ViewsConfig)
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    learner_a: Optional[LearnerConfig] = None
+    learner_b: Optional[LearnerConfig] = None
+    exchange: ExchangeConfig = field(default_factory=ExchangeConfig)
+    diagnostics: DiagnosticsConfig = field(default_factory=DiagnosticsConfig)
+    method: Method = Method.copier
+    seed: int = 0
+    #: the budget of one compared policy; copier and union split it across their views
+    total_timesteps: int = 100_000
+    lam: float = 0.1
+    lam_schedule: LamSchedule = LamSchedule.constant
+    lam_final: float = 0.0
+    eval_episodes: int = 10
+    eval_every: int = 10  # iterations between evaluations (the last iteration is always evaluated)
+    eval_deterministic: bool = True
+    checkpoint_every: int = 10  # iterations
+    torch_threads: int = 1
+    results_dir: str = "results/runs"
+    overwrite: bool = False
+    quiet: bool = False
+
+
+#: keys that change how a run is reported or stored, not what it computes
+RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_threads")
+
+
+def register() -> None:
+    """Make the schema known to Hydra; ``configs/config.yaml`` names it in its defaults."""
+    cs = ConfigStore.instance()
+    cs.store(name="run_schema", node=RunConfig)
+    cs.store(group="env", name="env_schema", node=EnvConfig)
+    cs.store(group="views", name="views_schema", node=ViewsConfig)
+    cs.store(group="learner", name="learner_schema", node=LearnerConfig)
+    cs.store(group="exchange", name="exchange_schema", node=ExchangeConfig)

@@ -1,0 +1,186 @@
+"""The paper's learner: vanilla policy gradient with a linear feature baseline (garage's VPG).
+
+Built on SB3's :class:`OnPolicyAlgorithm`, so it shares SB3's policy, buffer, save/load and
+``learn()``; only :meth:`VPG.train` is new. The linear baseline replaces the value network: its
+prediction fills the buffer's ``values`` and GAE with lambda = 1 turns them into Monte-Carlo
+advantages, A_t = G_t - b(s_t, t).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import VecEnv
+
+
+class LinearFeatureBaseline:
+    """b(s, t) = w . [clip(s), clip(s)^2, t/100, (t/100)^2, (t/100)^3, 1], ridge-fitted to returns.
+
+    As in garage (after rllab): observations are clipped to [-10, 10]; if the ridge system is
+    singular the coefficient is raised tenfold, up to five times.
+    """
+
+    def __init__(self, reg_coeff: float = 1e-5):
+        self.reg_coeff = reg_coeff
+        self.coeffs: np.ndarray | None = None
+
+    @staticmethod
+    def features(obs: np.ndarray, t: np.ndarray) -> np.ndarray:
+        o = np.clip(obs.reshape(len(obs), -1), -10, 10).astype(np.float64)
+        al = (np.asarray(t, dtype=np.float64).reshape(-1, 1)) / 100.0
+        return np.concatenate([o, o**2, al, al**2, al**3, np.ones_like(al)], axis=1)
+
+    def fit(self, obs: np.ndarray, t: np.ndarray, returns: np.ndarray) -> None:
+        x = self.features(obs, t)
+        y = np.asarray(returns, dtype=np.float64).reshape(-1)
+        reg = self.reg_coeff
+        for _ in range(5):
+            a = x.T @ x + reg * np.eye(x.shape[1])
+            coeffs = np.linalg.lstsq(a, x.T @ y, rcond=-1)[0]
+            if np.all(np.isfinite(coeffs)):
+                self.coeffs = coeffs
+                return
+            reg *= 10
+
+    def predict(self, obs: np.ndarray, t: np.ndarray) -> np.ndarray:
+        if self.coeffs is None:
+            return np.zeros(len(obs), dtype=np.float64)
+        return self.features(obs, t) @ self.coeffs
+
+
+class VPG(OnPolicyAlgorithm):
+    """Vanilla policy gradient: one gradient step per batch on -mean(A_t log pi(a_t|s_t)).
+
+    :param policy: policy class or SB3 alias (``"MlpPolicy"``)
+    :param env: environment or VecEnv
+    :param learning_rate: Adam step size (or schedule)
+    :param n_steps: steps per env per update
+    :param gamma: discount
+    :param ent_coef: entropy bonus weight
+    :param max_grad_norm: gradient-norm clip
+    :param normalize_advantage: centre and scale advantages over the batch (garage's center_adv)
+    :param baseline_reg: ridge coefficient of the linear feature baseline
+    """
+
+    policy_aliases = {"MlpPolicy": ActorCriticPolicy}
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy],
+        env: VecEnv | str,
+        learning_rate: float = 1e-2,
+        n_steps: int = 256,
+        gamma: float = 0.99,
+        ent_coef: float = 0.0,
+        max_grad_norm: float = 10.0,
+        normalize_advantage: bool = True,
+        baseline_reg: float = 1e-5,
+        policy_kwargs: dict[str, Any] | None = None,
+        seed: int | None = None,
+        device: str = "cpu",
+        verbose: int = 0,
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            gamma=gamma,
+            gae_lambda=1.0,  # Monte-Carlo returns minus the baseline
+            ent_coef=ent_coef,
+            vf_coef=0.0,  # no value network is trained
+            max_grad_norm=max_grad_norm,
+            use_sde=False,
+            sde_sample_freq=-1,
+            policy_kwargs=policy_kwargs,
+            seed=seed,
+            device=device,
+            verbose=verbose,
+            _init_setup_model=False,
+            supported_action_spaces=(spaces.Box, spaces.Discrete),
+        )
+        self.normalize_advantage = normalize_advantage
+        self.baseline = LinearFeatureBaseline(baseline_reg)
+        self._step_in_episode: np.ndarray | None = None
+        if _init_setup_model:
+            self._setup_model()
+
+    # -- the baseline in place of a value network -------------------------------------------
+    def rollout_values(self, obs: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Baseline prediction for a batch of (view) observations at episode steps t."""
+        return self.baseline.predict(obs, t)
+
+    def after_returns(self, obs: np.ndarray, t: np.ndarray, returns: np.ndarray) -> None:
+        """Refit the baseline on this batch's returns, for use on the next batch (as garage does)."""
+        self.baseline.fit(obs, t, returns)
+
+    def collect_rollouts(
+        self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
+    ) -> bool:
+        """SB3's collection with the baseline in place of the value net, so plain ``learn()`` works.
+
+        The co-training runner does not call this (it collects in batch, see ``rollout.py``).
+        """
+        if self._step_in_episode is None:
+            self._step_in_episode = np.zeros(env.num_envs, dtype=np.int64)
+        t_hist = []
+        steps = self._step_in_episode
+
+        class _Track(BaseCallback):
+            def _on_step(inner) -> bool:  # noqa: N805 - closure over the outer algorithm
+                t_hist.append(steps.copy())
+                dones = inner.locals["dones"]
+                steps[:] = np.where(dones, 0, steps + 1)
+                return callback.on_step()
+
+            def on_rollout_start(inner) -> None:  # noqa: N805
+                callback.on_rollout_start()
+
+            def on_rollout_end(inner) -> None:  # noqa: N805
+                callback.on_rollout_end()
+
+        tracker = _Track()
+        tracker.init_callback(self)
+        ok = super().collect_rollouts(env, tracker, rollout_buffer, n_rollout_steps)
+        if not ok:
+            return False
+        obs = rollout_buffer.observations.reshape(-1, *rollout_buffer.obs_shape)
+        t = np.stack(t_hist).reshape(-1)
+        # Recompute values and advantages with the baseline instead of the unused value head.
+        last_obs = self._last_obs
+        rollout_buffer.values[:] = self.rollout_values(obs, t).reshape(rollout_buffer.values.shape)
+        last_values = th.as_tensor(self.rollout_values(last_obs, steps))
+        rollout_buffer.compute_returns_and_advantage(last_values, self._last_episode_starts)
+        self.after_returns(obs, t, rollout_buffer.returns.reshape(-1))
+        return True
+
+    def train(self) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        data = next(self.rollout_buffer.get(batch_size=None))
+        actions = data.actions
+        if isinstance(self.action_space, spaces.Discrete):
+            actions = actions.long().flatten()
+        _, log_prob, entropy = self.policy.evaluate_actions(data.observations, actions)
+        adv = data.advantages
+        if self.normalize_advantage and len(adv) > 1:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        pg_loss = -(adv * log_prob).mean()
+        entropy_loss = -th.mean(entropy) if entropy is not None else -th.mean(-log_prob)
+        loss = pg_loss + self.ent_coef * entropy_loss
+        self.policy.optimizer.zero_grad()  # also adds the auxiliary CoPiEr loss, see aux.py
+        loss.backward()
+        th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+        self.policy.optimizer.step()
+        self._n_updates += 1
+        self.logger.record("train/n_updates", self._n_updates)
+        self.logger.record("train/policy_gradient_loss", pg_loss.item())
+        self.logger.record("train/entropy_loss", entropy_loss.item())

@@ -1,0 +1,155 @@
+"""Per-run records: the long-format CSV, the resolved config and the metadata beside it.
+
+Layout: ``<results_dir>/<env>/<views>/<method>/seed_<seed>.csv`` with ``.yaml`` (resolved config),
+``.json`` (metadata) and ``.ckpt/`` (checkpoints) next to it. Rows are appended and flushed to disk
+one iteration at a time, each iteration in a single write, so a crash never leaves a half row that
+a reader would take for data; :func:`read_rows` drops an unterminated last line if one exists.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import platform
+import socket
+import subprocess
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+COLUMNS = [
+    "iteration",  # 1-based
+    "view",  # A, B, (C, ...) or full
+    "timesteps",  # env steps this view's policy has been trained on
+    "total_timesteps",  # env steps of the whole run
+    "return_mean",  # evaluation return over eval_episodes (NaN where not evaluated)
+    "return_std",
+    "train_return_mean",  # mean return of the training episodes completed this iteration
+    "kl",  # mean KL(partner || view) on the view's visited states (NaN without partners)
+    "aux_loss",  # mean auxiliary loss C over this iteration's gradient steps (NaN if none)
+    "lam",  # weight of the auxiliary loss this iteration
+    "teacher",  # trajectory exchange: the view that handed over demonstrations ('' if none)
+    "entropy",  # mean policy entropy on the visited states
+    "agreement",  # share of visited states where the view's and its partner's greedy actions agree
+    "theorem2_bound",  # Theorem 2's bound on the view's error rate (NaN if some zeta_i <= 0)
+    "wall_time_s",  # seconds since the run (or its first launch) started
+]
+
+
+@dataclass(frozen=True)
+class RunPaths:
+    csv: Path
+    config: Path
+    meta: Path
+    ckpt: Path
+
+    @classmethod
+    def at(cls, results_dir: str, env: str, views: str, method: str, seed: int) -> "RunPaths":
+        base = Path(results_dir) / env / views / method / f"seed_{seed}"
+        return cls(base.with_suffix(".csv"), base.with_suffix(".yaml"), base.with_suffix(".json"), base.with_suffix(".ckpt"))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else repr(v)
+    return str(v)
+
+
+class CsvLog:
+    """Append-only CSV writer; every ``append`` is one write, flushed and fsynced."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        if not path.exists() or path.stat().st_size == 0:
+            _atomic_write(path, ",".join(COLUMNS) + "\n")
+
+    def append(self, rows: list[dict]) -> None:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        for r in rows:
+            w.writerow([_fmt(r[c]) for c in COLUMNS])
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The complete rows of a run CSV (an unterminated last line, if a crash left one, is ignored)."""
+    text = path.read_text(encoding="utf-8")
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    return list(csv.DictReader(io.StringIO(text)))
+
+
+def truncate(path: Path, last_iteration: int) -> None:
+    """Keep only rows of iterations <= last_iteration (resuming from that checkpoint)."""
+    rows = [r for r in read_rows(path) if int(r["iteration"]) <= last_iteration]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    _atomic_write(path, buf.getvalue())
+
+
+def last_iteration(path: Path) -> int:
+    rows = read_rows(path) if path.exists() else []
+    return max((int(r["iteration"]) for r in rows), default=0)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def write_json(path: Path, data: dict) -> None:
+    _atomic_write(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def write_text(path: Path, text: str) -> None:
+    _atomic_write(path, text)
+
+
+def diff_configs(old: dict, new: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two nested config dicts."""
+    keys = sorted(set(old) | set(new))
+    out = []
+    for k in keys:
+        a, b = old.get(k), new.get(k)
+        name = f"{prefix}{k}"
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += diff_configs(a, b, name + ".")
+        elif a != b:
+            out.append(f"{name} ({a} -> {b})")
+    return out
+
+
+def metadata_dict() -> dict:
+    """Package versions, git commit and host, for the run's JSON."""
+    versions = {}
+    for pkg in ("copier-run", "torch", "stable-baselines3", "gymnasium", "mujoco", "hydra-core", "numpy", "pandas"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = None
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=5
+        ).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {
+        "versions": versions,
+        "git_commit": commit,
+        "host": socket.gethostname(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+    }

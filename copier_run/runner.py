@@ -1,0 +1,283 @@
+"""Algorithm 1 of the paper (CoPiEr) and its baselines, with records, checkpoints and resume.
+
+Every method runs through :func:`train_loop`: per iteration, each policy collects a batch in its
+own view, EXCHANGE turns the batches into auxiliary targets (CoPiEr only), each policy UPDATEs with
+its learner's own gradient steps plus the auxiliary loss, and the iteration's rows are written.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime, timezone
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from omegaconf import OmegaConf
+
+from copier_run import checkpoint, diagnostics, exchange, learners
+from copier_run.envs import make_envs
+from copier_run.errors import ConfigError
+from copier_run.plan import Plan, PolicySpec
+from copier_run.config import RUNTIME_KEYS
+from copier_run.records import CsvLog, diff_configs, last_iteration, metadata_dict, truncate, write_json, write_text
+from copier_run.rollout import Collector, NumpyActor, evaluate, to_buffer
+from copier_run.views import MaskInput, UnionInput, View, ViewInput
+
+EVAL_SEED = 1_000_000  # evaluation episodes use seeds disjoint from training envs
+
+
+@dataclass
+class Agent:
+    """A policy in training: its learner, what it sees, its envs, and how it is evaluated."""
+
+    spec: PolicySpec
+    learner: learners.Learner
+    inputs: object
+    collector: Collector
+    eval_inputs: list[tuple[str, object]]
+    eval_envs: list[gym.Env]
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+
+class Progress:
+    """A tqdm bar on a terminal, a plain line per evaluation otherwise; nothing when quiet."""
+
+    def __init__(self, total: int, start: int, quiet: bool):
+        self.quiet, self.bar = quiet, None
+        if not quiet and sys.stdout.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=start, unit="it", dynamic_ncols=True)
+
+    def update(self, it: int, n: int, steps: int, returns: dict[str, float], sps: float, evaluated: bool) -> None:
+        ret = "  ".join(f"{k}: {v:.1f}" for k, v in returns.items())
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"steps {steps} {ret}")
+            self.bar.update(1)
+        elif not self.quiet and evaluated:
+            print(f"iter {it}/{n}  steps {steps}  {ret}  ({sps:.0f} steps/s)", flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def config_dict(cfg) -> dict:
+    return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+
+
+def comparable(d: dict) -> dict:
+    return {k: v for k, v in d.items() if k not in RUNTIME_KEYS}
+
+
+def build_agents(plan: Plan) -> list[Agent]:
+    cfg = plan.cfg
+    seeds = np.random.SeedSequence(cfg.seed).generate_state(len(plan.policies) * 2)
+    agents = []
+    for j, spec in enumerate(plan.policies):
+        lcfg = spec.learner
+        if spec.name == "union":
+            inputs = UnionInput(spec.train_views, lcfg.n_envs)
+            evals = [(v.name, MaskInput(v)) for v in spec.train_views]
+        elif spec.name == "full":
+            full_view = View("full", tuple(range(plan.observation_space.shape[0])), plan.observation_space.shape[0])
+            inputs = ViewInput(full_view)
+            evals = [("full", inputs)]
+        else:
+            inputs = ViewInput(spec.train_views[0])
+            evals = [(spec.name, inputs)]
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (inputs.dim,), np.float32)
+        learner = learners.build(lcfg, obs_space, plan.action_space, cfg.env.gamma, int(seeds[2 * j] % 2**31))
+        kwargs = OmegaConf.to_container(cfg.env.kwargs)
+        env_seed = cfg.seed * 10_000 + j * 100
+        collector = Collector(make_envs(cfg.env.id, kwargs, lcfg.n_envs, env_seed), plan.action_space, int(seeds[2 * j + 1]))
+        collector.reset(env_seed)
+        eval_envs = make_envs(cfg.env.id, kwargs, min(cfg.eval_episodes, 8), EVAL_SEED)
+        agents.append(Agent(spec, learner, inputs, collector, evals, eval_envs))
+    return agents
+
+
+def lam_at(cfg, it: int, n: int) -> float:
+    if cfg.lam_schedule.value == "linear" and n > 1:
+        return cfg.lam + (cfg.lam_final - cfg.lam) * (it - 1) / (n - 1)
+    return cfg.lam
+
+
+def prepare(plan: Plan) -> str:
+    """Decide what to do with what is already on disk: 'fresh', 'resume' or 'complete'.
+
+    Raises ConfigError if the folder holds a run of another config (naming the differing keys).
+    """
+    p = plan.paths
+    if plan.cfg.overwrite:
+        for f in (p.csv, p.config, p.meta):
+            f.unlink(missing_ok=True)
+        shutil.rmtree(p.ckpt, ignore_errors=True)
+        return "fresh"
+    if not p.config.exists():
+        if p.csv.exists():
+            raise ConfigError("results_dir", plan.cfg.results_dir, f"{p.csv} exists without its config {p.config.name}; use overwrite=true")
+        return "fresh"
+    old = OmegaConf.to_container(OmegaConf.load(p.config))
+    diffs = diff_configs(comparable(old), comparable(config_dict(plan.cfg)))
+    if diffs:
+        raise ConfigError(
+            "results_dir", plan.cfg.results_dir,
+            f"{p.csv} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir",
+        )
+    if p.csv.exists() and last_iteration(p.csv) >= plan.iterations:
+        return "complete"
+    return "resume"
+
+
+def run(plan: Plan) -> str:
+    """Train (or resume, or skip) the run described by ``plan``; returns what happened."""
+    cfg = plan.cfg
+    state = prepare(plan)
+    if state == "complete":
+        if not cfg.quiet:
+            print(f"complete: {plan.paths.csv} already has all {plan.iterations} iterations; skipping")
+        return "complete"
+    th.set_num_threads(cfg.torch_threads)
+    agents = build_agents(plan)
+    start, wall0, started = 0, 0.0, datetime.now(timezone.utc).isoformat()
+    timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "evaluation": 0.0, "checkpoint": 0.0}
+    eval_steps = 0
+    ckpt = checkpoint.latest(plan.paths.ckpt) if state == "resume" else None
+    if ckpt is not None:
+        saved = checkpoint.load(ckpt, agents)
+        start, wall0, started = saved["iteration"], saved["run"]["wall"], saved["run"]["started"]
+        timing, eval_steps = saved["run"]["timing"], saved["run"]["eval_steps"]
+    if plan.paths.csv.exists():
+        truncate(plan.paths.csv, start)
+    write_text(plan.paths.config, OmegaConf.to_yaml(config_dict(cfg)))
+    meta = {**metadata_dict(), "started": started, "status": "running", "iterations": plan.iterations}
+    write_json(plan.paths.meta, meta)
+    log = CsvLog(plan.paths.csv)
+    if not cfg.quiet:
+        how = f"resuming at iteration {start + 1}" if start else "starting"
+        print(f"copier-run: {how}; writing {plan.paths.csv}", flush=True)
+    progress = Progress(plan.iterations, start, cfg.quiet)
+    t0 = time.perf_counter() - wall0
+    for it in range(start + 1, plan.iterations + 1):
+        rows, returns = iteration(plan, agents, it, timing)
+        eval_steps += sum(r.pop("_eval_steps", 0) for r in rows)
+        wall = time.perf_counter() - t0
+        for r in rows:
+            r["wall_time_s"] = round(wall, 3)
+        log.append(rows)
+        total = rows[0]["total_timesteps"]
+        progress.update(it, plan.iterations, total, returns, total / max(wall, 1e-9), bool(returns))
+        if it % cfg.checkpoint_every == 0 or it == plan.iterations:
+            tc = time.perf_counter()
+            checkpoint.save(plan.paths.ckpt, it, agents, {"wall": wall, "started": started, "timing": timing, "eval_steps": eval_steps})
+            timing["checkpoint"] += time.perf_counter() - tc
+    progress.close()
+    wall = time.perf_counter() - t0
+    total = sum(a.learner.model.num_timesteps for a in agents)
+    meta.update(
+        status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 3),
+        train_timesteps=total, eval_timesteps=eval_steps, steps_per_s=round(total / wall, 1),
+        timing_s={k: round(v, 3) for k, v in timing.items()},
+    )
+    write_json(plan.paths.meta, meta)
+    if not cfg.quiet:
+        print(f"done: {total} env steps in {wall:.1f} s ({total / wall:.0f} steps/s); results in {plan.paths.csv}")
+    return "done"
+
+
+def iteration(plan: Plan, agents: list[Agent], it: int, timing: dict) -> tuple[list[dict], dict]:
+    """One pass of Algorithm 1: sample, exchange, update, evaluate; returns the CSV rows."""
+    cfg = plan.cfg
+    lam = lam_at(cfg, it, plan.iterations)
+    tick = time.perf_counter()
+    rollouts = {}
+    for a in agents:  # Run pi^A on M^A, pi^B on M^B, ...
+        actor = NumpyActor(a.learner.policy)
+        rollouts[a.name] = a.collector.collect(a.learner.model.n_steps, lambda full, rng, _a=actor, _in=a.inputs: _a.act(_in(full), rng))
+    timing["rollout"] += time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    for a in agents:
+        to_buffer(a.learner, rollouts[a.name], a.inputs)
+    timing["buffer"] += time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    per_view = plan.cfg.method.value in ("copier", "single")
+    sides = [exchange.Side(a.name, a.learner, a.inputs, rollouts[a.name]) for a in agents] if per_view else []
+    targets, teacher = exchange.exchange(plan.exchange, sides, cfg.exchange.loss.value)
+    for a in agents:
+        a.learner.aux.set(targets.get(a.name), lam)
+    diag = view_diagnostics(plan, sides)
+    timing["exchange"] += time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    for a in agents:  # UPDATE: the learner's own gradient steps, aux loss included
+        m = a.learner.model
+        m._update_current_progress_remaining(m.num_timesteps, a.spec.budget)
+        m.train()
+    timing["update"] += time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    evaluated = it % cfg.eval_every == 0 or it == plan.iterations
+    total = sum(a.learner.model.num_timesteps for a in agents)
+    rows, returns = [], {}
+    for a in agents:
+        hist = a.learner.aux.history
+        train_ret = float(np.mean(rollouts[a.name].episode_returns)) if rollouts[a.name].episode_returns else float("nan")
+        actor = NumpyActor(a.learner.policy) if evaluated else None
+        for label, inputs in a.eval_inputs:
+            mean = std = float("nan")
+            steps = 0
+            if evaluated:
+                rng = np.random.default_rng(EVAL_SEED + it)  # stochastic evaluation leaves training RNGs alone
+
+                def act(o, _a=actor, _in=inputs, _rng=rng):
+                    return _a.act(_in(o), _rng, deterministic=cfg.eval_deterministic)
+
+                rets, steps = evaluate(a.eval_envs, act, cfg.eval_episodes, EVAL_SEED, plan.action_space)
+                mean, std = float(np.mean(rets)), float(np.std(rets))
+                returns[label] = mean
+            d = diag.get(label, {})
+            rows.append({
+                "iteration": it, "view": label, "timesteps": a.learner.model.num_timesteps, "total_timesteps": total,
+                "return_mean": mean, "return_std": std, "train_return_mean": train_ret,
+                "kl": d.get("kl", float("nan")), "aux_loss": float(np.mean(hist)) if hist else float("nan"),
+                "lam": lam if a.learner.aux.targets is not None else 0.0,
+                "teacher": teacher if (teacher and label != teacher and a.learner.aux.targets is not None) else "",
+                "entropy": d.get("entropy", float("nan")), "agreement": d.get("agreement", float("nan")),
+                "theorem2_bound": d.get("bound", float("nan")), "wall_time_s": 0.0, "_eval_steps": steps,
+            })
+    timing["evaluation"] += time.perf_counter() - tick
+    return rows, returns
+
+
+def view_diagnostics(plan: Plan, sides: list[exchange.Side]) -> dict[str, dict]:
+    """KL to partners, entropy, agreement and the Theorem 2 bound for each per-view policy."""
+    out = {}
+    discrete = isinstance(plan.action_space, gym.spaces.Discrete)
+    for j, me in enumerate(sides):
+        full = me.rollout.flat_full_obs()
+        partners = [p for p in sides if p is not me]
+        d = {"entropy": diagnostics.entropy(me, full)}
+        if partners:
+            d["kl"] = diagnostics.mean_kl(me, partners, full)
+            if discrete:  # Theorem 2 with the next view (cyclically) as the partner
+                partner = sides[(j + 1) % len(sides)]
+                a_me, a_p = diagnostics.greedy_actions(me, full), diagnostics.greedy_actions(partner, full)
+                k = plan.action_space.n
+                n_b, n_both = diagnostics.agreement_counts(a_me, a_p, k)
+                bits = plan.cfg.diagnostics.policy_bits
+                bits_me = bits if bits is not None else 32 * learners.param_count(me.learner.policy)
+                bits_p = bits if bits is not None else 32 * learners.param_count(partner.learner.policy)
+                d["agreement"] = float(np.mean(a_me == a_p))
+                d["bound"] = diagnostics.theorem2_bound(n_b, n_both, k, bits_me, bits_p, plan.cfg.diagnostics.sigma)
+        out[me.name] = d
+    return out
