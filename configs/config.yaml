@@ -27,7 +27,7 @@ hydra:
   output_subdir: null   # the run's own .yaml/.json beside its CSV are the record
   run:
     dir: .
-  sweep:
-    dir: ${results_dir}/multirun/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:               # Hydra's per-sweep folder (launcher logs); results go to results_dir
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from copier_run.config import register
 from copier_run.errors import ConfigError
@@ -25,9 +25,46 @@ def main(cfg: DictConfig) -> str:
     try:
         return run(make_plan(cfg))
     except ConfigError as exc:
-        print(f"copier-run: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        fail(str(exc))
+
+
+def fail(message: str) -> None:
+    print(f"copier-run: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def composition_error(overrides: list[str]) -> str | None:
+    """Compose the config as Hydra will; a composition error as one line (None if it composes).
+
+    Hydra reports these itself, over several lines; for a single run we say it in one line first.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import MissingConfigException
+
+    try:
+        with initialize_config_dir(CONFIGS, version_base="1.3"):
+            OmegaConf.to_container(compose("config", overrides=overrides), resolve=True)
+    except MissingConfigException as exc:
+        group, _, option = (exc.missing_cfg_file or "").partition("/")
+        choices = ", ".join(o for o in (exc.options or []) if not o.endswith("_schema"))
+        return f"{group}={option}: no such option in configs/{group}/ (choose one of {choices})"
+    except Exception as exc:  # Hydra and OmegaConf errors: the first line of each says what and where
+        first = str(exc).strip().splitlines()[0]
+        cause = exc.__cause__ or exc.__context__
+        why = str(cause).strip().splitlines()[0] if cause and str(cause).strip() else ""
+        return f"{first.rstrip('.')}: {why}" if why and why != first else first
+    return None
+
+
+def entry() -> None:
+    """Console script. Single runs are composed once up front so a bad override is one line."""
+    args = sys.argv[1:]
+    if not any(a.startswith("-") for a in args):  # not a multirun, --cfg, --help, ...
+        problem = composition_error(args)
+        if problem:
+            fail(problem)
+    main()
 
 
 if __name__ == "__main__":
-    main()
+    entry()

@@ -13,6 +13,7 @@ from enum import Enum
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
 
 
 class Method(str, Enum):
@@ -44,7 +45,7 @@ class LamSchedule(str, Enum):
 class EnvConfig:
     """A gymnasium environment with a Box observation: the full state that views project."""
 
-    id: str = "Acrobot-v1"
+    id: str = MISSING  # a gymnasium id; required (env=gym env.id=...)
     #: the split used when ``views=default``: first_second, odd_even, full or thirds
     default_views: str = "first_second"
     #: per-env default weight of the auxiliary loss (top-level ``lam`` refers to it)
@@ -143,8 +144,5 @@ RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_
 def register() -> None:
     """Make the schema known to Hydra; ``configs/config.yaml`` names it in its defaults."""
     cs = ConfigStore.instance()
+    # One schema for the whole tree: every group file merges into a typed node of RunConfig.
     cs.store(name="run_schema", node=RunConfig)
-    cs.store(group="env", name="env_schema", node=EnvConfig)
-    cs.store(group="views", name="views_schema", node=ViewsConfig)
-    cs.store(group="learner", name="learner_schema", node=LearnerConfig)
-    cs.store(group="exchange", name="exchange_schema", node=ExchangeConfig)

@@ -85,6 +85,8 @@ def make_plan(cfg: DictConfig) -> Plan:
     if not 0 < cfg.diagnostics.sigma < 1:
         raise ConfigError("diagnostics.sigma", cfg.diagnostics.sigma, "must lie in (0, 1)")
 
+    if OmegaConf.is_missing(cfg.env, "id"):
+        raise ConfigError("env.id", "???", "is required: name a gymnasium id, e.g. env=gym env.id=Pendulum-v1")
     env = check_env_id(cfg.env.id, OmegaConf.to_container(cfg.env.kwargs))
     obs_space, action_space = env.observation_space, env.action_space
     env.close()
