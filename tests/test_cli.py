@@ -1,0 +1,602 @@
+"""End-to-end tests of the ``copier-run`` CLI, run as a subprocess exactly as a user would run it.
+
+Every run uses a tiny budget, its own ``results_dir`` under ``tmp_path`` and ``cwd=tmp_path``, so
+nothing is written outside pytest's temporary folders. Independent runs are launched two at a time
+(module fixtures) to keep the file at a few minutes on two cores.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import io
+import json
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from copier_run.records import COLUMNS
+
+# --------------------------------------------------------------------------------------- helpers
+
+#: the budget every quick run shares: batch = 64 x 4 = 256 env steps per policy and iteration
+BATCH = 256
+T = 4096
+TINY = [f"total_timesteps={T}", "learner.n_steps=64", "learner.n_envs=4", "eval_episodes=2", "eval_every=1", "quiet=true"]
+WORKERS = max(2, min(4, os.cpu_count() or 2))
+TIMEOUT = 600
+
+#: kept coordinates per view of the paper's splits (Acrobot: 6-dim state, Hopper: 11-dim state)
+FULL_DIM = {"acrobot": 6, "hopper": 11}
+SPLIT = {"acrobot": "first_second", "hopper": "odd_even"}
+VIEW_DIM = {("acrobot", "A"): 5, ("acrobot", "B"): 5, ("hopper", "A"): 5, ("hopper", "B"): 6}
+
+
+def cli() -> list[str]:
+    """The console script next to this interpreter, else the module."""
+    script = Path(sys.executable).with_name("copier-run")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "copier_run.cli"]
+
+
+def child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("HYDRA_FULL_ERROR", None)  # Hydra would print full stack traces
+    env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    return env
+
+
+@dataclass
+class Result:
+    args: list[str]
+    cwd: Path
+    res: Path  # the results_dir passed to the CLI
+    returncode: int
+    stdout: str
+    stderr: str
+
+    @property
+    def output(self) -> str:
+        return self.stdout + self.stderr
+
+    def describe(self) -> str:
+        return f"copier-run {' '.join(self.args)}\n--- rc={self.returncode}\n--- stdout:\n{self.stdout[-3000:]}\n--- stderr:\n{self.stderr[-3000:]}"
+
+
+def run_cli(cwd: Path, *args: str, res: Path | None = None, timeout: float = TIMEOUT) -> Result:
+    """Run the CLI in ``cwd`` with results_dir=``res`` (default cwd/res) and ``args``."""
+    cwd.mkdir(parents=True, exist_ok=True)
+    res = res if res is not None else cwd / "res"
+    argv = [*args, f"results_dir={res}"]  # flags such as -m must come first (Hydra's argparse)
+    p = subprocess.run([*cli(), *argv], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=child_env())
+    return Result(list(argv), cwd, res, p.returncode, p.stdout, p.stderr)
+
+
+def run_many(jobs: dict[str, tuple[Path, list[str]]]) -> dict[str, Result]:
+    """Run independent CLI invocations concurrently; {name: (cwd, args)} -> {name: Result}."""
+    with concurrent.futures.ThreadPoolExecutor(WORKERS) as pool:
+        futures = {name: pool.submit(run_cli, cwd, *args) for name, (cwd, args) in jobs.items()}
+        return {name: f.result() for name, f in futures.items()}
+
+
+def ok(r: Result) -> Result:
+    assert r.returncode == 0, r.describe()
+    assert "Traceback" not in r.output, r.describe()
+    return r
+
+
+def run_base(res: Path, env: str, method: str, seed: int = 0) -> Path:
+    return res / env / SPLIT.get(env, env) / method / f"seed_{seed}"
+
+
+def read_rows(path: Path) -> list[dict]:
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def complete_rows(path: Path) -> list[dict]:
+    """Rows of a CSV that may be being written (an unterminated last line is ignored)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return []
+    text = text[: text.rfind("\n") + 1]
+    return list(csv.DictReader(io.StringIO(text)))
+
+
+def without_wall(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+def header(path: Path) -> list[str]:
+    with open(path, newline="", encoding="utf-8") as f:
+        return next(csv.reader(f))
+
+
+def snapshot(root: Path) -> dict[str, bytes]:
+    """Every file under root (relative path -> bytes)."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def fnum(v: str) -> float:
+    return float(v)
+
+
+def by_iteration(rows: list[dict]) -> dict[int, list[str]]:
+    out: dict[int, list[str]] = {}
+    for r in rows:
+        out.setdefault(int(r["iteration"]), []).append(r["view"])
+    return out
+
+
+def assert_complete(rows: list[dict], views: list[str], n: int) -> None:
+    """Iterations 1..n, each with exactly one row per view, in order."""
+    got = by_iteration(rows)
+    assert sorted(got) == list(range(1, n + 1)), f"iterations {sorted(got)} != 1..{n}"
+    for it, vs in got.items():
+        assert sorted(vs) == sorted(views), f"iteration {it} has views {vs}, expected each of {views} once"
+    assert [int(r["iteration"]) for r in rows] == sorted(int(r["iteration"]) for r in rows), "rows out of order"
+
+
+# ------------------------------------------------------------------------------- 1. bad inputs
+
+
+def bug(reason: str):
+    return pytest.mark.xfail(strict=True, reason=f"BUG: {reason}")
+
+
+#: (id, overrides, key, value): the message must name key and value on one line of stderr
+BAD = [
+    ("env-group", ["env=nosuch"], "env", "nosuch"),
+    ("env-id", ["env=gym", "env.id=NoSuch-v0"], "env.id", "NoSuch-v0"),
+    ("env-id-missing", ["env=gym"], "env.id", "???"),
+    ("learner-group", ["learner=nosuch"], "learner", "nosuch"),
+    ("learner-algo", ["learner.algo=nosuch"], "learner.algo", "nosuch"),
+    ("exchange-group", ["exchange=nosuch"], "exchange", "nosuch"),
+    ("method", ["method=nosuch"], "method", "nosuch"),
+    ("views-split", ["views.split=nosuch"], "views.split", "nosuch"),
+    ("view-out-of-range", ["views.a=[0,99]", "views.b=[1]"], "views.a", "99"),
+    ("view-negative", ["views.a=[-1]", "views.b=[1]"], "views.a", "-1"),
+    ("view-duplicated", ["views.a=[0,0]", "views.b=[1]"], "views.a", re.compile(r"\[0, ?0\]")),
+    ("view-empty", ["views.a=[]", "views.b=[1]"], "views.a", "[]"),
+    ("view-b-missing", ["views.a=[0,1]"], "views.b", None),
+    ("total-timesteps-zero", ["total_timesteps=0"], "total_timesteps", "0"),
+    ("total-timesteps-negative", ["total_timesteps=-4096"], "total_timesteps", "-4096"),
+    ("total-timesteps-below-batch", ["total_timesteps=100"], "total_timesteps", "100"),
+    ("lam-negative", ["lam=-1"], "lam", "-1"),
+    ("lam-nan", ["lam=nan"], "lam", "nan"),
+    ("lam-inf", ["lam=inf"], "lam", "inf"),
+    ("seed-float", ["seed=1.5"], "seed", "1.5"),
+    ("seed-string", ["seed=abc"], "seed", "abc"),
+    ("seed-negative", ["seed=-1"], "seed", "-1"),
+    ("unknown-key", ["nosuchkey=1"], "nosuchkey", None),
+    pytest.param(
+        "learner-a-batch", ["learner_a=ppo"], "learner_a.n_steps", "256",
+        marks=bug(
+            "learner_a=ppo (ppo.yaml: n_steps=256 x n_envs=8) against learner.n_steps=64 x n_envs=4 is rejected "
+            "as 'learner_b.n_steps=64: views train in lockstep...': plan.make_plan hard-codes the key "
+            "'learner_b.n_steps' and the value policies[-1].learner.n_steps, naming a key that is not set "
+            "(and the value of `learner`) instead of learner_a"
+        ),
+        id="learner-a-batch",
+    ),
+]
+
+
+def _case(p):
+    return p.values if hasattr(p, "values") else p
+
+
+@pytest.fixture(scope="module")
+def bad_results(tmp_path_factory) -> dict[str, Result]:
+    base = tmp_path_factory.mktemp("bad")
+    jobs = {}
+    for p in BAD:
+        name, overrides, _, _ = _case(p)
+        jobs[name] = (base / name, [*TINY, *overrides])
+    return run_many(jobs)
+
+
+def assert_wrote_nothing(r: Result) -> None:
+    assert not r.res.exists() or not any(r.res.iterdir()), f"results_dir not empty: {list(r.res.rglob('*'))}"
+    assert not (r.cwd / "outputs").exists(), "outputs/ created"
+    assert not (r.cwd / "multirun").exists(), "multirun/ created"
+    assert not list(r.cwd.rglob("*.log")), f".log files: {list(r.cwd.rglob('*.log'))}"
+    assert not list(r.cwd.iterdir()), f"cwd not empty: {list(r.cwd.rglob('*'))}"
+
+
+def assert_names(stderr: str, key: str, value) -> None:
+    """Some single stderr line names the key and (unless None) the value."""
+    def has_value(line):
+        if value is None:
+            return True
+        return bool(value.search(line)) if isinstance(value, re.Pattern) else value in line
+
+    lines = [ln for ln in stderr.splitlines() if key in ln and has_value(ln)]
+    assert lines, f"no stderr line names {key!r} and {value!r}:\n{stderr}"
+
+
+@pytest.mark.parametrize(
+    "name,overrides,key,value",
+    [p if hasattr(p, "values") else pytest.param(*p, id=p[0]) for p in BAD],
+)
+def test_bad_input_fails_cleanly(bad_results, name, overrides, key, value):
+    r = bad_results[name]
+    assert r.returncode != 0, r.describe()
+    assert "Traceback" not in r.output, r.describe()
+    assert r.stderr.strip(), "no message on stderr"
+    assert_names(r.stderr, key, value)
+    assert_wrote_nothing(r)
+
+
+def test_check_shared_actions_rejects_different_action_spaces():
+    import gymnasium as gym
+
+    from copier_run.errors import ConfigError
+    from copier_run.plan import check_shared_actions
+
+    box = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    check_shared_actions("interactive", {"A": gym.spaces.Discrete(3), "B": gym.spaces.Discrete(3)})
+    check_shared_actions("interactive", {"A": box, "B": gym.spaces.Box(-1.0, 1.0, (2,), np.float32)})
+    for spaces in (
+        {"A": gym.spaces.Discrete(3), "B": box},
+        {"A": gym.spaces.Discrete(3), "B": gym.spaces.Discrete(4)},
+        {"A": box, "B": box, "C": gym.spaces.Box(-1.0, 1.0, (3,), np.float32)},
+    ):
+        with pytest.raises(ConfigError) as exc:
+            check_shared_actions("interactive", spaces)
+        assert exc.value.key == "exchange.mode"
+        assert "exchange.mode" in str(exc.value) and "interactive" in str(exc.value)
+
+
+def test_bad_multirun_fails_cleanly(tmp_path):
+    r = run_cli(tmp_path, "-m", "seed=0,1", "lam=-1", *TINY)
+    assert r.returncode != 0, r.describe()
+    assert "Traceback" not in r.output, r.describe()
+    assert_names(r.stderr, "lam", "-1")
+    assert not r.res.exists() or not any(r.res.rglob("*.csv")), "a CSV was written"
+
+
+# ------------------------------------------------------- a base run shared by several tests
+
+
+@pytest.fixture(scope="module")
+def base_run(tmp_path_factory) -> Result:
+    """CoPiEr on Acrobot, seed 0, TINY budget: 8 iterations per view."""
+    return ok(run_cli(tmp_path_factory.mktemp("base"), *TINY))
+
+
+def copy_base(base_run: Result, tmp_path: Path) -> Path:
+    res = tmp_path / "res"
+    shutil.copytree(base_run.res, res)
+    return res
+
+
+@pytest.mark.parametrize(
+    "override,key,old,new",
+    [("lam=0.2", "lam", "0.1", "0.2"), ("exchange=none", "exchange.mode", "interactive", "none"),
+     ("learner.learning_rate=0.02", "learner.learning_rate", "0.01", "0.02")],
+)
+def test_rerun_with_different_config_is_refused(base_run, tmp_path, override, key, old, new):
+    res = copy_base(base_run, tmp_path)
+    before = snapshot(res)
+    csv_path = run_base(res, "acrobot", "copier").with_suffix(".csv")
+    csv_bytes = csv_path.read_bytes()
+    r = run_cli(tmp_path, *TINY, override, res=res)
+    assert r.returncode != 0, r.describe()
+    assert "Traceback" not in r.output, r.describe()
+    assert_names(r.stderr, key, None)
+    assert old in r.stderr and new in r.stderr, r.stderr
+    assert csv_path.read_bytes() == csv_bytes, "the existing CSV was modified"
+    assert snapshot(res) == before, "files under results_dir changed"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"], "something was written to cwd"
+
+
+# ------------------------------------------------------------------ 2. complete run, overwrite
+
+
+def test_rerun_of_complete_run_is_skipped_and_overwrite_reruns(base_run, tmp_path):
+    res = copy_base(base_run, tmp_path)  # another results_dir: a runtime key, not a config change
+    stem = run_base(res, "acrobot", "copier")
+    before = snapshot(res)
+
+    r = ok(run_cli(tmp_path, *TINY, "quiet=false", res=res))  # quiet is a runtime key too
+    assert "complete" in r.stdout.lower(), r.describe()
+    assert "starting" not in r.stdout and "resuming" not in r.stdout, r.describe()
+    assert snapshot(res) == before, "a complete run was modified by its rerun"
+
+    old_meta = json.loads(stem.with_suffix(".json").read_text())
+    old_rows = read_rows(stem.with_suffix(".csv"))
+    r = ok(run_cli(tmp_path, *TINY, "quiet=false", "overwrite=true", res=res))
+    assert "complete:" not in r.stdout and "starting" in r.stdout, r.describe()
+    meta = json.loads(stem.with_suffix(".json").read_text())
+    assert meta["status"] == "complete"
+    assert meta["started"] != old_meta["started"], "overwrite=true did not rerun"
+    rows = read_rows(stem.with_suffix(".csv"))
+    assert_complete(rows, ["A", "B"], T // 2 // BATCH)
+    assert without_wall(rows) == without_wall(old_rows), "the rerun of the same seed differs"
+
+
+# -------------------------------------------------------------------- 3. resume after kill -9
+
+RESUME = ["total_timesteps=24576", "learner.n_steps=128", "learner.n_envs=8", "eval_episodes=2", "eval_every=1",
+          "checkpoint_every=2"]  # copier: 12 iterations of 1024 steps per view
+RESUME_ITERS = 12
+
+
+def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
+    killed_dir, ref_dir = tmp_path / "killed", tmp_path / "ref"
+    killed_dir.mkdir()
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        ref_future = pool.submit(run_cli, ref_dir, *RESUME)  # the uninterrupted run, meanwhile
+
+        res = killed_dir / "res"
+        stem = run_base(res, "acrobot", "copier")
+        csv_path = stem.with_suffix(".csv")
+        argv = [*cli(), *RESUME, f"results_dir={res}"]
+        with open(killed_dir / "out1", "w") as out, open(killed_dir / "err1", "w") as err:
+            proc = subprocess.Popen(argv, cwd=killed_dir, stdout=out, stderr=err, env=child_env())
+            deadline = time.monotonic() + 300
+            try:
+                while time.monotonic() < deadline and proc.poll() is None:
+                    done = [it for it, vs in by_iteration(complete_rows(csv_path)).items() if len(vs) == 2]
+                    if len(done) >= 5:
+                        break
+                    time.sleep(0.02)
+                proc.send_signal(signal.SIGKILL)
+            finally:
+                proc.wait(timeout=60)
+        assert proc.returncode == -signal.SIGKILL, (
+            f"the run was not killed mid-way (rc={proc.returncode}): {(killed_dir / 'err1').read_text()[-2000:]}"
+        )
+        at_kill = complete_rows(csv_path)
+        assert 5 <= max(int(r["iteration"]) for r in at_kill) < RESUME_ITERS
+        assert json.loads(stem.with_suffix(".json").read_text())["status"] == "running"
+        assert list(stem.with_suffix(".ckpt").glob("iter_*/COMPLETE")), "no checkpoint before the kill"
+
+        r = ok(run_cli(killed_dir, *RESUME, res=res))
+        assert "resuming at iteration" in r.stdout, r.describe()
+        ref = ok(ref_future.result())
+
+    rows = read_rows(csv_path)
+    assert header(csv_path) == COLUMNS
+    assert_complete(rows, ["A", "B"], RESUME_ITERS)
+    assert len(rows) == 2 * RESUME_ITERS
+    assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
+    ref_rows = read_rows(run_base(ref.res, "acrobot", "copier").with_suffix(".csv"))
+    assert without_wall(rows) == without_wall(ref_rows), "the resumed run differs from the uninterrupted one"
+
+
+# ---------------------------------------------------------------------------- 4. determinism
+
+
+def test_same_seed_same_csv_other_seed_differs(base_run, tmp_path):
+    runs = run_many({"again": (tmp_path / "again", TINY), "seed1": (tmp_path / "seed1", [*TINY, "seed=1"])})
+    base = read_rows(run_base(base_run.res, "acrobot", "copier").with_suffix(".csv"))
+    again = read_rows(run_base(ok(runs["again"]).res, "acrobot", "copier").with_suffix(".csv"))
+    other = read_rows(run_base(ok(runs["seed1"]).res, "acrobot", "copier", seed=1).with_suffix(".csv"))
+    assert len(base) == 2 * T // 2 // BATCH
+    assert without_wall(again) == without_wall(base), "same seed, different CSV"
+    assert [r["wall_time_s"] for r in again] != ["0.0"] * len(again)
+    assert len(other) == len(base)
+    assert [(r["iteration"], r["view"], r["timesteps"]) for r in other] == [
+        (r["iteration"], r["view"], r["timesteps"]) for r in base
+    ]
+    for col in ("return_mean", "train_return_mean", "kl", "entropy"):
+        assert [r[col] for r in other] != [r[col] for r in base], f"seed=1 gives the same {col} as seed=0"
+
+
+# ------------------------------------------------------------------ 5. every method end to end
+
+METHODS = ["copier", "single", "union", "full"]
+ENVS = ["acrobot", "hopper"]
+
+
+@pytest.fixture(scope="module")
+def method_runs(tmp_path_factory) -> dict[tuple[str, str], Result]:
+    base = tmp_path_factory.mktemp("methods")
+    jobs = {(env, m): (base / f"{env}-{m}", [*TINY, f"env={env}", f"method={m}"]) for env in ENVS for m in METHODS}
+    return run_many(jobs)
+
+
+def is_nan(v: str) -> bool:
+    return math.isnan(float(v))
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("env", ENVS)
+def test_method_end_to_end(method_runs, env, method):
+    r = ok(method_runs[(env, method)])
+    stem = run_base(r.res, env, method)
+    csv_path = stem.with_suffix(".csv")
+    assert csv_path.exists(), f"no CSV at {csv_path}: {list(r.res.rglob('*.csv'))}"
+    assert header(csv_path) == COLUMNS
+    rows = read_rows(csv_path)
+
+    views = ["full"] if method == "full" else ["A", "B"]
+    per_policy = T // 2 if method == "copier" else T
+    n = per_policy // BATCH
+    n_policies = {"copier": 2, "single": 2, "union": 1, "full": 1}[method]
+    assert_complete(rows, views, n)
+
+    # equal-budget accounting, per iteration and at the end
+    for row in rows:
+        it = int(row["iteration"])
+        assert int(row["timesteps"]) == it * BATCH, row
+        assert int(row["total_timesteps"]) == it * BATCH * n_policies, row
+        assert math.isfinite(fnum(row["return_mean"])) and math.isfinite(fnum(row["return_std"])), row
+    final = [row for row in rows if int(row["iteration"]) == n]
+    assert {int(row["timesteps"]) for row in final} == {per_policy}
+    assert {int(row["total_timesteps"]) for row in final} == {per_policy * n_policies}
+    assert {"copier": T, "single": 2 * T, "union": T, "full": T}[method] == per_policy * n_policies
+
+    if method == "copier":
+        assert all(math.isfinite(fnum(row["kl"])) for row in rows), "copier rows need a finite kl"
+        assert all(math.isfinite(fnum(row["aux_loss"])) for row in rows), "interactive exchange: finite aux_loss"
+        assert {fnum(row["lam"]) for row in rows} == {0.1}
+    else:
+        assert all(is_nan(row["aux_loss"]) for row in rows), "baselines train without an auxiliary loss"
+        assert {fnum(row["lam"]) for row in rows} == {0.0}
+    if method in ("union", "full"):
+        assert all(is_nan(row["kl"]) for row in rows), "union/full have no partner: kl must be NaN"
+    assert {row["teacher"] for row in rows} == {""}
+
+    # the resolved config
+    text = stem.with_suffix(".yaml").read_text()
+    assert "${" not in text, "config not resolved"
+    cfg = yaml.safe_load(text)
+    assert cfg["method"] == method and cfg["seed"] == 0 and cfg["total_timesteps"] == T
+    assert cfg["env"]["id"] == {"acrobot": "Acrobot-v1", "hopper": "Hopper-v5"}[env]
+    assert cfg["lam"] == cfg["env"]["lam"] == 0.1
+    assert cfg["learner"]["n_steps"] == 64 and cfg["learner"]["n_envs"] == 4 and cfg["learner"]["algo"] == "pg"
+    assert cfg["exchange"]["mode"] == "interactive" and cfg["results_dir"] == str(r.res)
+
+    # the metadata
+    meta = json.loads(stem.with_suffix(".json").read_text())
+    assert meta["status"] == "complete" and meta["iterations"] == n
+    assert meta["train_timesteps"] == per_policy * n_policies
+    for pkg in ("torch", "stable-baselines3", "gymnasium", "hydra-core", "numpy"):
+        assert meta["versions"].get(pkg), f"no version of {pkg} in {meta['versions']}"
+    if env == "hopper":
+        assert meta["versions"].get("mujoco")
+
+    # the policies in the final checkpoint
+    from copier_run.learners.pg import VPG
+
+    ckpts = sorted(stem.with_suffix(".ckpt").glob("iter_*"))
+    assert [c.name for c in ckpts] == [f"iter_{n:06d}"], "one complete, final checkpoint expected"
+    assert (ckpts[0] / "COMPLETE").exists()
+    names = {"copier": ["A", "B"], "single": ["A", "B"], "union": ["union"], "full": ["full"]}[method]
+    assert sorted(p.stem for p in ckpts[0].glob("*.zip")) == names
+    for name in names:
+        model = VPG.load(ckpts[0] / f"{name}.zip", device="cpu")
+        dim = FULL_DIM[env] if name in ("union", "full") else VIEW_DIM[(env, name)]
+        assert model.observation_space.shape == (dim,)
+        assert model.num_timesteps == per_policy
+        action, _ = model.predict(np.zeros(dim, np.float32), deterministic=True)
+        if env == "acrobot":
+            assert int(action) in range(3)
+        else:
+            assert np.shape(action) == (3,) and np.all(np.abs(action) <= 1.0)
+
+
+# ------------------------------------------------- 6. three views, mixed learners, exchanges
+
+
+@pytest.fixture(scope="module")
+def feature_runs(tmp_path_factory) -> dict[str, Result]:
+    base = tmp_path_factory.mktemp("features")
+    jobs = {
+        "thirds": [*TINY, "views=thirds"],
+        "mixed": [*TINY, "learner_a=ppo", "learner_a.n_steps=64", "learner_a.n_envs=4"],
+        # Hopper episodes end early, so sampled returns (and so a teacher) exist from the start
+        "trajectory": [*TINY, "env=hopper", "exchange=trajectory"],
+        "none": [*TINY, "exchange=none"],
+    }
+    return run_many({k: (base / k, v) for k, v in jobs.items()})
+
+
+def test_three_views(feature_runs):
+    r = ok(feature_runs["thirds"])
+    rows = read_rows(r.res / "acrobot" / "thirds" / "copier" / "seed_0.csv")
+    n = (T // 3) // BATCH  # 1365 steps per view -> 5 iterations
+    assert_complete(rows, ["A", "B", "C"], n)
+    assert all(math.isfinite(fnum(row["kl"])) for row in rows)
+    assert {int(row["timesteps"]) for row in rows if int(row["iteration"]) == n} == {n * BATCH}
+    assert int(rows[-1]["total_timesteps"]) == 3 * n * BATCH
+    from copier_run.learners.pg import VPG
+
+    (ckpt,) = (r.res / "acrobot" / "thirds" / "copier" / "seed_0.ckpt").glob("iter_*")
+    for name in "ABC":
+        model = VPG.load(ckpt / f"{name}.zip", device="cpu")
+        assert model.observation_space.shape == (4,)  # each third drops 2 of 6 coordinates
+
+
+def test_mixed_learners(feature_runs):
+    r = ok(feature_runs["mixed"])
+    stem = run_base(r.res, "acrobot", "copier")
+    rows = read_rows(stem.with_suffix(".csv"))
+    assert_complete(rows, ["A", "B"], T // 2 // BATCH)
+    cfg = yaml.safe_load(stem.with_suffix(".yaml").read_text())
+    assert cfg["learner_a"]["algo"] == "ppo" and cfg["learner"]["algo"] == "pg" and cfg.get("learner_b") is None
+    (ckpt,) = stem.with_suffix(".ckpt").glob("iter_*")
+    data = {v: json.loads(zipfile.ZipFile(ckpt / f"{v}.zip").read("data")) for v in "AB"}
+    assert "clip_range" in data["A"] and "n_epochs" in data["A"], "view A was not trained by PPO"
+    assert "baseline" in data["B"] and "clip_range" not in data["B"], "view B was not trained by pg"
+    from stable_baselines3 import PPO
+
+    from copier_run.learners.pg import VPG
+
+    ppo = PPO.load(ckpt / "A.zip", device="cpu")
+    assert ppo.n_epochs == 10 and ppo.num_timesteps == T // 2
+    action, _ = ppo.predict(np.zeros(5, np.float32), deterministic=True)
+    assert int(action) in range(3)
+    vpg = VPG.load(ckpt / "B.zip", device="cpu")
+    assert vpg.num_timesteps == T // 2
+    action, _ = vpg.predict(np.zeros(5, np.float32), deterministic=True)
+    assert int(action) in range(3)
+
+
+def test_trajectory_exchange_names_teacher(feature_runs):
+    r = ok(feature_runs["trajectory"])
+    rows = read_rows(run_base(r.res, "hopper", "copier").with_suffix(".csv"))
+    assert_complete(rows, ["A", "B"], T // 2 // BATCH)
+    teachers = [row["teacher"] for row in rows]
+    assert set(teachers) <= {"", "A", "B"}, set(teachers)
+    assert set(teachers) != {""}, "no iteration had a teacher"
+    for row in rows:
+        if row["teacher"]:
+            assert row["teacher"] != row["view"], "a view taught itself"
+            assert fnum(row["lam"]) == 0.1 and math.isfinite(fnum(row["aux_loss"])), row
+    for it, group in _group(rows).items():
+        named = {row["teacher"] for row in group} - {""}
+        assert len(named) <= 1, f"iteration {it} names several teachers"
+        if named:  # the teacher's own row imitates nobody
+            (t,) = named
+            (own,) = [row for row in group if row["view"] == t]
+            assert own["teacher"] == "" and fnum(own["lam"]) == 0.0 and is_nan(own["aux_loss"])
+
+
+def _group(rows):
+    out = {}
+    for row in rows:
+        out.setdefault(int(row["iteration"]), []).append(row)
+    return out
+
+
+def test_no_exchange(feature_runs):
+    r = ok(feature_runs["none"])
+    rows = read_rows(run_base(r.res, "acrobot", "copier").with_suffix(".csv"))
+    assert_complete(rows, ["A", "B"], T // 2 // BATCH)
+    assert all(is_nan(row["aux_loss"]) for row in rows)
+    assert {fnum(row["lam"]) for row in rows} == {0.0}
+    assert {row["teacher"] for row in rows} == {""}
+    assert all(math.isfinite(fnum(row["kl"])) for row in rows), "kl is a diagnostic and stays finite"
+
+
+# ------------------------------------------------------------------------ 7. joblib multirun
+
+
+def test_joblib_multirun(tmp_path):
+    r = ok(run_cli(tmp_path, "-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "seed=0,1", *TINY))
+    metas = []
+    for seed in (0, 1):
+        stem = run_base(r.res, "acrobot", "copier", seed)
+        assert stem.with_suffix(".csv").exists(), f"seed {seed}: no CSV; {list(r.res.rglob('*.csv'))}"
+        assert_complete(read_rows(stem.with_suffix(".csv")), ["A", "B"], T // 2 // BATCH)
+        assert yaml.safe_load(stem.with_suffix(".yaml").read_text())["seed"] == seed
+        metas.append(json.loads(stem.with_suffix(".json").read_text()))
+    assert [m["status"] for m in metas] == ["complete", "complete"]
+    a, b = (read_rows(run_base(r.res, "acrobot", "copier", s).with_suffix(".csv")) for s in (0, 1))
+    assert without_wall(a) != without_wall(b)
