@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install run test clean
+.PHONY: install run test bench clean
 
 install: $(STAMP)
 
@@ -18,6 +18,10 @@ run: install
 
 test: install
 	$(PY) -m pytest -q
+
+# Throughput of the runner against the raw simulator and SB3 PPO (writes results/bench/bench.csv).
+bench: install
+	$(PY) scripts/bench.py --steps 200000 --memory
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -148,7 +148,7 @@ def run(plan: Plan) -> str:
     th.set_num_threads(cfg.torch_threads)
     agents = build_agents(plan)
     start, wall0, started = 0, 0.0, datetime.now(timezone.utc).isoformat()
-    timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "evaluation": 0.0, "checkpoint": 0.0}
+    timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "aux_loss": 0.0, "evaluation": 0.0, "checkpoint": 0.0}
     eval_steps = 0
     ckpt = checkpoint.latest(plan.paths.ckpt) if state == "resume" else None
     if ckpt is not None:
@@ -219,11 +219,14 @@ def iteration(plan: Plan, agents: list[Agent], it: int, timing: dict) -> tuple[l
     timing["exchange"] += time.perf_counter() - tick
 
     tick = time.perf_counter()
+    aux0 = sum(a.learner.aux.seconds for a in agents)
     for a in agents:  # UPDATE: the learner's own gradient steps, aux loss included
         m = a.learner.model
         m._update_current_progress_remaining(m.num_timesteps, a.spec.budget)
         m.train()
-    timing["update"] += time.perf_counter() - tick
+    aux = sum(a.learner.aux.seconds for a in agents) - aux0
+    timing["aux_loss"] = timing.get("aux_loss", 0.0) + aux
+    timing["update"] += time.perf_counter() - tick - aux
 
     tick = time.perf_counter()
     evaluated = it % cfg.eval_every == 0 or it == plan.iterations

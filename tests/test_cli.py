@@ -284,15 +284,21 @@ def copy_base(base_run: Result, tmp_path: Path) -> Path:
 
 
 @pytest.mark.parametrize(
-    "override,key,old,new",
-    [("lam=0.2", "lam", "0.1", "0.2"), ("exchange=none", "exchange.mode", "interactive", "none"),
-     ("learner.learning_rate=0.02", "learner.learning_rate", "0.01", "0.02")],
+    "override,key,new",
+    [("lam=0.5", "lam", "0.5"), ("exchange=none", "exchange.mode", "none"),
+     ("learner.learning_rate=0.0123", "learner.learning_rate", "0.0123")],
 )
-def test_rerun_with_different_config_is_refused(base_run, tmp_path, override, key, old, new):
+def test_rerun_with_different_config_is_refused(base_run, tmp_path, override, key, new):
     res = copy_base(base_run, tmp_path)
     before = snapshot(res)
-    csv_path = run_base(res, "acrobot", "copier").with_suffix(".csv")
+    stem = run_base(res, "acrobot", "copier")
+    csv_path = stem.with_suffix(".csv")
     csv_bytes = csv_path.read_bytes()
+    saved = yaml.safe_load(stem.with_suffix(".yaml").read_text())
+    for part in key.split("."):
+        saved = saved[part]
+    old = str(saved)
+    assert old != new
     r = run_cli(tmp_path, *TINY, override, res=res)
     assert r.returncode != 0, r.describe()
     assert "Traceback" not in r.output, r.describe()
@@ -423,6 +429,8 @@ def test_method_end_to_end(method_runs, env, method):
     assert csv_path.exists(), f"no CSV at {csv_path}: {list(r.res.rglob('*.csv'))}"
     assert header(csv_path) == COLUMNS
     rows = read_rows(csv_path)
+    text = stem.with_suffix(".yaml").read_text()
+    cfg = yaml.safe_load(text)
 
     views = ["full"] if method == "full" else ["A", "B"]
     per_policy = T // 2 if method == "copier" else T
@@ -444,7 +452,7 @@ def test_method_end_to_end(method_runs, env, method):
     if method == "copier":
         assert all(math.isfinite(fnum(row["kl"])) for row in rows), "copier rows need a finite kl"
         assert all(math.isfinite(fnum(row["aux_loss"])) for row in rows), "interactive exchange: finite aux_loss"
-        assert {fnum(row["lam"]) for row in rows} == {0.1}
+        assert {fnum(row["lam"]) for row in rows} == {cfg["lam"]}
     else:
         assert all(is_nan(row["aux_loss"]) for row in rows), "baselines train without an auxiliary loss"
         assert {fnum(row["lam"]) for row in rows} == {0.0}
@@ -452,13 +460,11 @@ def test_method_end_to_end(method_runs, env, method):
         assert all(is_nan(row["kl"]) for row in rows), "union/full have no partner: kl must be NaN"
     assert {row["teacher"] for row in rows} == {""}
 
-    # the resolved config
-    text = stem.with_suffix(".yaml").read_text()
+    # the resolved config (lam: ${env.lam} in configs/config.yaml)
     assert "${" not in text, "config not resolved"
-    cfg = yaml.safe_load(text)
     assert cfg["method"] == method and cfg["seed"] == 0 and cfg["total_timesteps"] == T
     assert cfg["env"]["id"] == {"acrobot": "Acrobot-v1", "hopper": "Hopper-v5"}[env]
-    assert cfg["lam"] == cfg["env"]["lam"] == 0.1
+    assert isinstance(cfg["lam"], float) and cfg["lam"] == cfg["env"]["lam"] > 0
     assert cfg["learner"]["n_steps"] == 64 and cfg["learner"]["n_envs"] == 4 and cfg["learner"]["algo"] == "pg"
     assert cfg["exchange"]["mode"] == "interactive" and cfg["results_dir"] == str(r.res)
 
@@ -550,7 +556,10 @@ def test_mixed_learners(feature_runs):
 
 def test_trajectory_exchange_names_teacher(feature_runs):
     r = ok(feature_runs["trajectory"])
-    rows = read_rows(run_base(r.res, "hopper", "copier").with_suffix(".csv"))
+    stem = run_base(r.res, "hopper", "copier")
+    rows = read_rows(stem.with_suffix(".csv"))
+    lam = yaml.safe_load(stem.with_suffix(".yaml").read_text())["lam"]
+    assert lam > 0
     assert_complete(rows, ["A", "B"], T // 2 // BATCH)
     teachers = [row["teacher"] for row in rows]
     assert set(teachers) <= {"", "A", "B"}, set(teachers)
@@ -558,7 +567,7 @@ def test_trajectory_exchange_names_teacher(feature_runs):
     for row in rows:
         if row["teacher"]:
             assert row["teacher"] != row["view"], "a view taught itself"
-            assert fnum(row["lam"]) == 0.1 and math.isfinite(fnum(row["aux_loss"])), row
+            assert fnum(row["lam"]) == lam and math.isfinite(fnum(row["aux_loss"])), row
     for it, group in _group(rows).items():
         named = {row["teacher"] for row in group} - {""}
         assert len(named) <= 1, f"iteration {it} names several teachers"

@@ -218,7 +218,10 @@ def test_collect_records_time_limit_truncations():
     assert r.truncations, "a 6-step limit must truncate some episodes"
     for step, i, final, t_final in r.truncations:
         assert t_final == 6 and r.t[step, i] == 5
-        assert r.episode_starts[step + 1, i] == 1 if step + 1 < 20 else r.last_done[i]
+        if step + 1 < 20:
+            assert r.episode_starts[step + 1, i] == 1
+        else:
+            assert r.last_done[i]
         # the final state is the one the env returned, not the reset state that follows
         assert not np.allclose(final, r.full_obs[step + 1, i] if step + 1 < 20 else r.last_full_obs[i])
         finals = [ev[1] for ev in logs[i] if ev[0] == "step" and ev[4]]

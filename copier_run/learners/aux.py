@@ -9,6 +9,7 @@ onto it, so the clipped step is the step of the joint loss, and SB3's loops stay
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,6 +78,7 @@ class AuxiliaryLoss:
         self.targets: Targets | None = None
         self.lam = 0.0
         self.history: list[float] = []  # C of every gradient step since the last set()
+        self.seconds = 0.0  # time spent computing C and its gradient (for the benchmark)
 
     def set(self, targets: Targets | None, lam: float) -> None:
         self.targets = targets if targets is not None and len(targets) > 0 else None
@@ -105,9 +107,11 @@ class AuxiliaryLoss:
         )
 
     def backward(self) -> None:
+        tick = time.perf_counter()
         c = self.value(self.sample())
         (self.lam * c).backward()
         self.history.append(float(c.detach()))
+        self.seconds += time.perf_counter() - tick
 
 
 class AuxOptimizer:

@@ -1,0 +1,159 @@
+"""The long-format run CSV, crash-safe reading, truncation on resume, and config diffs."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from copier_run.records import (
+    COLUMNS,
+    CsvLog,
+    RunPaths,
+    diff_configs,
+    last_iteration,
+    read_rows,
+    truncate,
+    write_json,
+)
+
+
+def row(it, view="A", **kw):
+    r = {
+        "iteration": it, "view": view, "timesteps": 100 * it, "total_timesteps": 200 * it,
+        "return_mean": float("nan"), "return_std": float("nan"), "train_return_mean": -80.5 + it,
+        "kl": 0.125, "aux_loss": 1.5e-3, "lam": 0.1, "teacher": "", "entropy": 0.69,
+        "agreement": 0.75, "theorem2_bound": float("nan"), "wall_time_s": 1.25 * it,
+    }
+    r.update(kw)
+    return r
+
+
+def test_header_is_columns(tmp_path):
+    p = tmp_path / "sub" / "seed_0.csv"
+    CsvLog(p)
+    assert p.read_text().splitlines() == [",".join(COLUMNS)]
+    assert read_rows(p) == []
+    assert last_iteration(p) == 0
+
+
+def test_existing_log_is_not_rewritten(tmp_path):
+    p = tmp_path / "seed_0.csv"
+    CsvLog(p).append([row(1)])
+    CsvLog(p)  # reopening (resume) keeps the rows
+    assert [r["iteration"] for r in read_rows(p)] == ["1"]
+
+
+def test_append_then_read_rows(tmp_path):
+    p = tmp_path / "seed_0.csv"
+    log = CsvLog(p)
+    log.append([row(1, "A", return_mean=-90.0, teacher="B"), row(1, "B", return_mean=-85.25)])
+    log.append([row(2, "A"), row(2, "B", teacher="A, with comma")])
+    rows = read_rows(p)
+    assert len(rows) == 4
+    assert all(list(r) == COLUMNS for r in rows)
+    assert [(r["iteration"], r["view"]) for r in rows] == [("1", "A"), ("1", "B"), ("2", "A"), ("2", "B")]
+    assert float(rows[0]["return_mean"]) == -90.0 and rows[0]["teacher"] == "B"
+    assert float(rows[1]["return_mean"]) == -85.25 and rows[1]["teacher"] == ""
+    assert math.isnan(float(rows[2]["return_mean"]))
+    assert rows[3]["teacher"] == "A, with comma"  # quoted properly
+    assert float(rows[0]["aux_loss"]) == 1.5e-3  # floats round-trip exactly (repr)
+    assert last_iteration(p) == 2
+
+
+def test_append_missing_column_raises(tmp_path):
+    p = tmp_path / "seed_0.csv"
+    r = row(1)
+    del r["kl"]
+    with pytest.raises(KeyError):
+        CsvLog(p).append([r])
+    assert read_rows(p) == []  # nothing half-written
+
+
+def test_unterminated_last_line_is_ignored(tmp_path):
+    p = tmp_path / "seed_0.csv"
+    CsvLog(p).append([row(1), row(2)])
+    with open(p, "a") as f:
+        f.write("3,A,300,600,nan,nan,-77.5,0.1")  # a crash mid-write
+    rows = read_rows(p)
+    assert [r["iteration"] for r in rows] == ["1", "2"]
+    assert last_iteration(p) == 2
+
+
+def test_truncate_keeps_rows_up_to_iteration(tmp_path):
+    p = tmp_path / "seed_0.csv"
+    log = CsvLog(p)
+    for it in range(1, 6):
+        log.append([row(it, "A"), row(it, "B")])
+    with open(p, "a") as f:
+        f.write("6,A,1")  # unterminated garbage from a crash
+    truncate(p, 3)
+    rows = read_rows(p)
+    assert [(r["iteration"], r["view"]) for r in rows] == [(str(i), v) for i in (1, 2, 3) for v in "AB"]
+    assert p.read_text().endswith("\n")
+    assert p.read_text().splitlines()[0] == ",".join(COLUMNS)
+    assert not (tmp_path / "seed_0.csv.tmp").exists()
+    # appending after truncation continues cleanly
+    CsvLog(p).append([row(4, "A")])
+    assert [r["iteration"] for r in read_rows(p)] == ["1", "1", "2", "2", "3", "3", "4"]
+    truncate(p, 0)
+    assert read_rows(p) == [] and p.read_text() == ",".join(COLUMNS) + "\n"
+
+
+def test_diff_configs_names_nested_keys():
+    old = {"seed": 0, "lam": 0.1, "learner": {"n_steps": 256, "net_arch": [64, 32], "opt": {"lr": 0.01}},
+           "env": {"id": "Acrobot-v1", "kwargs": {}}, "gone": 1}
+    new = {"seed": 0, "lam": 0.2, "learner": {"n_steps": 256, "net_arch": [64, 64], "opt": {"lr": 0.02}},
+           "env": {"id": "Acrobot-v1", "kwargs": {}}, "added": True}
+    assert diff_configs(old, new) == [
+        "added (None -> True)",
+        "gone (1 -> None)",
+        "lam (0.1 -> 0.2)",
+        "learner.net_arch ([64, 32] -> [64, 64])",
+        "learner.opt.lr (0.01 -> 0.02)",
+    ]
+    assert diff_configs(old, old) == []
+    assert diff_configs({"a": {"b": 1}}, {"a": 5}) == ["a ({'b': 1} -> 5)"]
+
+
+def test_pandas_reads_the_csv_with_the_right_dtypes(tmp_path):
+    p = tmp_path / "seed_0.csv"
+    log = CsvLog(p)
+    log.append([row(1, "A", return_mean=-90.0, teacher="B"), row(1, "B", return_mean=-80.0)])
+    log.append([row(2, "A", theorem2_bound=0.4), row(2, "B")])
+    df = pd.read_csv(p)
+    assert list(df.columns) == COLUMNS
+    for c in ("iteration", "timesteps", "total_timesteps"):
+        assert df[c].dtype == np.int64, c
+    for c in ("return_mean", "return_std", "train_return_mean", "kl", "aux_loss", "lam", "entropy",
+              "agreement", "theorem2_bound", "wall_time_s"):
+        assert df[c].dtype == np.float64, c
+    assert df["view"].tolist() == ["A", "B", "A", "B"]
+    assert df["return_mean"].isna().tolist() == [False, False, True, True]
+    assert df["teacher"].fillna("").tolist() == ["B", "", "", ""]
+    assert df.loc[2, "theorem2_bound"] == 0.4
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: records._fmt writes numpy floats with repr(), which in numpy 2 "
+                   "is 'np.float64(0.5)', so the CSV column is no longer numeric")
+def test_numpy_scalars_are_written_as_numbers(tmp_path):
+    p = tmp_path / "seed_0.csv"
+    CsvLog(p).append([row(1, kl=np.float64(0.5), return_mean=np.float32(2.5), wall_time_s=np.float64(3.0))])
+    df = pd.read_csv(p)
+    assert df["kl"].dtype == np.float64 and df.loc[0, "kl"] == 0.5
+    assert df.loc[0, "wall_time_s"] == 3.0
+
+
+def test_run_paths_layout(tmp_path):
+    paths = RunPaths.at(str(tmp_path), "acrobot", "first_second", "copier", 3)
+    base = tmp_path / "acrobot" / "first_second" / "copier"
+    assert paths.csv == base / "seed_3.csv"
+    assert paths.config == base / "seed_3.yaml"
+    assert paths.meta == base / "seed_3.json"
+    assert paths.ckpt == base / "seed_3.ckpt"
+
+
+def test_write_json_is_sorted_and_complete(tmp_path):
+    p = tmp_path / "m.json"
+    write_json(p, {"b": 1, "a": [1, 2]})
+    assert p.read_text() == '{\n  "a": [\n    1,\n    2\n  ],\n  "b": 1\n}\n'
