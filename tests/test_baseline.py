@@ -127,8 +127,6 @@ def test_vpg_learn_runs_sb3_loop_and_fits_the_baseline():
     assert np.any(starts[1:] == 1), "no episode ended: the t bookkeeping was not exercised"
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: VPG.collect_rollouts bootstraps time-limit truncations with "
-                   "the untrained value head (SB3's predict_values) instead of the linear baseline")
 def test_vpg_learn_truncation_bootstrap_uses_the_baseline():
     # Before the first fit the baseline predicts 0, so every CartPole reward in the first batch must
     # stay exactly 1, truncated steps included (r + gamma * b(s_T) = 1 + 0).
@@ -138,7 +136,6 @@ def test_vpg_learn_truncation_bootstrap_uses_the_baseline():
     np.testing.assert_array_equal(model.rollout_buffer.rewards, np.ones((8, 2), dtype=np.float32))
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: VPG._step_in_episode is not reset when learn() resets the envs")
 def test_vpg_second_learn_restarts_episode_steps():
     model = VPG("MlpPolicy", cartpole_vec(2, max_episode_steps=5), n_steps=8, seed=0)
     model.learn(total_timesteps=16)
@@ -151,8 +148,6 @@ def test_vpg_second_learn_restarts_episode_steps():
     assert t.max() <= 4  # max_episode_steps=5: t runs 0..4
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: VPG's _Track callback does not pass SB3's locals on to the "
-                   "user's callback, so callbacks reading self.locals (e.g. StopTrainingOnMaxEpisodes) fail")
 def test_vpg_learn_user_callback_sees_locals():
     model = VPG("MlpPolicy", cartpole_vec(1, max_episode_steps=5), n_steps=8, seed=0)
     model.learn(total_timesteps=64, callback=StopTrainingOnMaxEpisodes(max_episodes=1))

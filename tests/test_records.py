@@ -134,8 +134,6 @@ def test_pandas_reads_the_csv_with_the_right_dtypes(tmp_path):
     assert df.loc[2, "theorem2_bound"] == 0.4
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: records._fmt writes numpy floats with repr(), which in numpy 2 "
-                   "is 'np.float64(0.5)', so the CSV column is no longer numeric")
 def test_numpy_scalars_are_written_as_numbers(tmp_path):
     p = tmp_path / "seed_0.csv"
     CsvLog(p).append([row(1, kl=np.float64(0.5), return_mean=np.float32(2.5), wall_time_s=np.float64(3.0))])

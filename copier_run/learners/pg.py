@@ -122,42 +122,56 @@ class VPG(OnPolicyAlgorithm):
         """Refit the baseline on this batch's returns, for use on the next batch (as garage does)."""
         self.baseline.fit(obs, t, returns)
 
+    def _setup_learn(self, total_timesteps, callback=None, reset_num_timesteps=True, tb_log_name="run", progress_bar=False):
+        if reset_num_timesteps or self._last_obs is None:  # SB3 resets the envs: episodes restart
+            self._step_in_episode = None
+        return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer, n_rollout_steps: int
     ) -> bool:
         """SB3's collection with the baseline in place of the value net, so plain ``learn()`` works.
 
-        The co-training runner does not call this (it collects in batch, see ``rollout.py``).
+        SB3's loop runs unchanged; a callback records each step's episode index t and the time-limit
+        truncations, and afterwards values, truncation bootstraps and advantages are redone with the
+        baseline. (The co-training runner collects in batch instead, see ``rollout.py``.)
         """
         if self._step_in_episode is None:
             self._step_in_episode = np.zeros(env.num_envs, dtype=np.int64)
-        t_hist = []
-        steps = self._step_in_episode
+        steps, t_hist, truncations = self._step_in_episode, [], []
+        user = callback
 
         class _Track(BaseCallback):
-            def _on_step(inner) -> bool:  # noqa: N805 - closure over the outer algorithm
+            def _on_step(self) -> bool:
                 t_hist.append(steps.copy())
-                dones = inner.locals["dones"]
-                steps[:] = np.where(dones, 0, steps + 1)
-                return callback.on_step()
+                for i, (done, info) in enumerate(zip(self.locals["dones"], self.locals["infos"])):
+                    if done and info.get("TimeLimit.truncated", False) and info.get("terminal_observation") is not None:
+                        truncations.append((len(t_hist) - 1, i, info["terminal_observation"], steps[i] + 1))
+                steps[:] = np.where(self.locals["dones"], 0, steps + 1)
+                return user.on_step()
 
-            def on_rollout_start(inner) -> None:  # noqa: N805
-                callback.on_rollout_start()
+            def update_child_locals(self, locals_: dict) -> None:
+                user.update_locals(locals_)
 
-            def on_rollout_end(inner) -> None:  # noqa: N805
-                callback.on_rollout_end()
+            def _on_rollout_start(self) -> None:
+                user.on_rollout_start()
+
+            def _on_rollout_end(self) -> None:
+                user.on_rollout_end()
 
         tracker = _Track()
         tracker.init_callback(self)
-        ok = super().collect_rollouts(env, tracker, rollout_buffer, n_rollout_steps)
-        if not ok:
+        if not super().collect_rollouts(env, tracker, rollout_buffer, n_rollout_steps):
             return False
+        for step, i, final_obs, t_final in truncations:  # SB3 bootstrapped with the value head
+            with th.no_grad():
+                head = self.policy.predict_values(self.policy.obs_to_tensor(final_obs)[0]).item()
+            base = self.rollout_values(np.asarray(final_obs)[None], np.array([t_final]))[0]
+            rollout_buffer.rewards[step, i] += self.gamma * (base - head)
         obs = rollout_buffer.observations.reshape(-1, *rollout_buffer.obs_shape)
         t = np.stack(t_hist).reshape(-1)
-        # Recompute values and advantages with the baseline instead of the unused value head.
-        last_obs = self._last_obs
         rollout_buffer.values[:] = self.rollout_values(obs, t).reshape(rollout_buffer.values.shape)
-        last_values = th.as_tensor(self.rollout_values(last_obs, steps))
+        last_values = th.as_tensor(self.rollout_values(self._last_obs, steps))
         rollout_buffer.compute_returns_and_advantage(last_values, self._last_episode_starts)
         self.after_returns(obs, t, rollout_buffer.returns.reshape(-1))
         return True
