@@ -226,5 +226,5 @@ def to_buffer(learner, rollout: Rollout, inputs) -> None:
     last_in = inputs(rollout.last_full_obs).astype(np.float32)
     last_values = th.as_tensor(learner.values(last_in, rollout.last_t))
     buf.compute_returns_and_advantage(last_values, rollout.last_done)
-    learner.after_returns(flat_obs, flat_t, buf.returns.reshape(-1))
+    learner.after_rollout(flat_obs, flat_t, rollout.rewards, rollout.episode_starts, rollout.last_done)
     model.num_timesteps += T * E

@@ -7,7 +7,7 @@ import torch as th
 from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from copier_run.learners.pg import VPG, LinearFeatureBaseline
+from copier_run.learners.pg import monte_carlo_returns, VPG, LinearFeatureBaseline
 
 th.set_num_threads(1)
 
@@ -78,19 +78,60 @@ def cartpole_vec(n_envs=2, max_episode_steps=None):
     return DummyVecEnv([lambda: gym.make("CartPole-v1", **kw) for _ in range(n_envs)])
 
 
+def hand_mc(rewards, starts, last_done, gamma):
+    """Returns-to-go and completeness, written out step by step for one env at a time."""
+    T, E = rewards.shape
+    ret, ok = np.zeros((T, E)), np.zeros((T, E), dtype=bool)
+    for e in range(E):
+        ends = [s for s in range(T) if (s == T - 1 and last_done[e]) or (s < T - 1 and starts[s + 1, e])]
+        for s in range(T):
+            end = next((x for x in ends if x >= s), None)
+            stop = end if end is not None else T - 1
+            ret[s, e] = sum(gamma ** (k - s) * rewards[k, e] for k in range(s, stop + 1))
+            ok[s, e] = end is not None
+    return ret, ok
+
+
+def test_monte_carlo_returns_match_hand_computation_and_mark_unfinished_episodes():
+    rng = np.random.default_rng(0)
+    T, E = 12, 3
+    rewards = rng.normal(size=(T, E))
+    starts = np.zeros((T, E), dtype=np.float32)
+    starts[0] = 1
+    starts[4, 0] = starts[9, 0] = 1  # env 0: episodes end at steps 3 and 8; the last runs on
+    starts[6, 1] = 1  # env 1: ends at step 5, then at the very last step (last_done)
+    last_done = np.array([False, True, False])  # env 2: one episode never ends
+    ret, ok = monte_carlo_returns(rewards, starts, last_done, 0.9)
+    want_ret, want_ok = hand_mc(rewards, starts, last_done, 0.9)
+    np.testing.assert_allclose(ret, want_ret, rtol=1e-12)
+    np.testing.assert_array_equal(ok, want_ok)
+    assert ok[:9, 0].all() and not ok[9:, 0].any() and ok[:, 1].all() and not ok[:, 2].any()
+
+
+def test_baseline_fit_on_own_bootstrap_is_not_used():
+    # A baseline refitted only on complete Monte-Carlo returns cannot feed its own predictions back:
+    # with no episode ending in a batch it keeps its coefficients.
+    model = VPG("MlpPolicy", cartpole_vec(1), n_steps=8, seed=0)
+    model.baseline.coeffs = np.arange(14, dtype=float)
+    obs = np.zeros((8, 4))
+    starts = np.zeros((8, 1), dtype=np.float32)
+    model.after_rollout(obs, np.arange(8), np.ones((8, 1)), starts, np.array([False]))
+    np.testing.assert_array_equal(model.baseline.coeffs, np.arange(14, dtype=float))
+
+
 def test_vpg_learn_runs_sb3_loop_and_fits_the_baseline():
     n_steps, n_envs = 16, 2
     model = VPG("MlpPolicy", cartpole_vec(n_envs), n_steps=n_steps, seed=0,
                 policy_kwargs=dict(net_arch=dict(pi=[8], vf=[])))
     calls = []
-    orig = model.after_returns
+    orig = model.after_rollout
 
-    def spy(obs, t, returns):
-        calls.append((obs.copy(), t.copy(), returns.copy(),
+    def spy(obs, t, rewards, starts, last_done):
+        calls.append((obs.copy(), t.copy(), rewards.copy(), starts.copy(), last_done.copy(),
                       None if model.baseline.coeffs is None else model.baseline.coeffs.copy()))
-        orig(obs, t, returns)
+        orig(obs, t, rewards, starts, last_done)
 
-    model.after_returns = spy
+    model.after_rollout = spy
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=2 * n_steps * n_envs)
 
@@ -106,13 +147,17 @@ def test_vpg_learn_runs_sb3_loop_and_fits_the_baseline():
     def step_major(x):  # back to SB3's (T, E) order, flattened
         return x.reshape(n_envs, n_steps).T.reshape(-1)
 
-    obs, t, returns, prev = calls[-1]
-    # the baseline is refitted on the last batch's returns
-    np.testing.assert_allclose(returns, step_major(buf.returns), rtol=1e-6)
+    obs, t, rewards, starts, last_done, prev = calls[-1]
     np.testing.assert_allclose(obs, buf.observations.reshape(n_envs, n_steps, -1).swapaxes(0, 1).reshape(-1, 4))
-    np.testing.assert_allclose(model.baseline.coeffs, ridge_solution(obs, t, returns, 1e-5), rtol=1e-5, atol=1e-6)
+    # the baseline is refitted on the complete Monte-Carlo returns of the last batch
+    mc, ok = hand_mc(rewards, starts, last_done, model.gamma)
+    mask = ok.reshape(-1)
+    assert mask.any() and not mask.all(), "need both finished and unfinished episodes"
+    np.testing.assert_allclose(
+        model.baseline.coeffs, ridge_solution(obs[mask], t[mask], mc.reshape(-1)[mask], 1e-5), rtol=1e-5, atol=1e-6
+    )
     # the second batch's values are the prediction of the baseline fitted on the first batch
-    assert calls[0][3] is None and prev is not None
+    assert calls[0][5] is None and prev is not None
     np.testing.assert_allclose(step_major(buf.values), ridge_features(obs, t) @ prev, rtol=1e-5, atol=1e-5)
     # lambda = 1: returns - values = advantages
     np.testing.assert_allclose(buf.returns - buf.values, buf.advantages, atol=1e-5)
@@ -121,7 +166,6 @@ def test_vpg_learn_runs_sb3_loop_and_fits_the_baseline():
     t0 = calls[0][1].reshape(n_steps, n_envs)
     assert np.all(t0[0] == 0)
     t1 = t.reshape(n_steps, n_envs)
-    starts = buf.episode_starts
     for s in range(1, n_steps):
         np.testing.assert_array_equal(t1[s], np.where(starts[s] == 1, 0, t1[s - 1] + 1))
     assert np.any(starts[1:] == 1), "no episode ended: the t bookkeeping was not exercised"
@@ -140,8 +184,8 @@ def test_vpg_second_learn_restarts_episode_steps():
     model = VPG("MlpPolicy", cartpole_vec(2, max_episode_steps=5), n_steps=8, seed=0)
     model.learn(total_timesteps=16)
     seen = []
-    orig = model.after_returns
-    model.after_returns = lambda o, t, r: (seen.append(t.copy()), orig(o, t, r))
+    orig = model.after_rollout
+    model.after_rollout = lambda o, t, *rest: (seen.append(t.copy()), orig(o, t, *rest))
     model.learn(total_timesteps=16)  # reset_num_timesteps=True: SB3 resets every env
     t = seen[0].reshape(8, 2)
     assert np.all(t[0] == 0)

@@ -384,6 +384,78 @@ def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
     assert without_wall(rows) == without_wall(ref_rows), "the resumed run differs from the uninterrupted one"
 
 
+#: the CLI, with a SIGKILL of itself at the moment checkpoint ``iter_<KILL_AT>`` would be saved, i.e.
+#: after that iteration's CSV rows are on disk: a kill -9 at a chosen instant instead of a random one
+KILLER = """
+import os, signal, sys
+import copier_run.checkpoint as ckpt
+_save = ckpt.save
+def save(root, iteration, *args, **kwargs):
+    if iteration == int(os.environ["COPIER_TEST_KILL_AT"]):
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _save(root, iteration, *args, **kwargs)
+ckpt.save = save
+from copier_run.cli import entry
+sys.argv[0] = "copier-run"
+entry()
+"""
+
+
+def run_killed_at(cwd: Path, iteration: int, *args: str) -> Result:
+    cwd.mkdir(parents=True, exist_ok=True)
+    res = cwd / "res"
+    argv = [*args, f"results_dir={res}"]
+    env = {**child_env(), "COPIER_TEST_KILL_AT": str(iteration)}
+    p = subprocess.run([sys.executable, "-c", KILLER, *argv], cwd=cwd, capture_output=True, text=True,
+                       timeout=TIMEOUT, env=env)
+    r = Result(argv, cwd, res, p.returncode, p.stdout, p.stderr)
+    assert r.returncode == -signal.SIGKILL, r.describe()
+    return r
+
+
+def test_resume_mujoco_and_mixed_learners_matches_uninterrupted_run(tmp_path):
+    """Hopper (MuJoCo state restored mid-episode), view A on PPO, view B on pg: kill at iteration 6."""
+    args = [*TINY, "quiet=false", "env=hopper", "learner_a=ppo", "learner_a.n_steps=64", "learner_a.n_envs=4",
+            "checkpoint_every=2"]
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        ref_future = pool.submit(run_cli, tmp_path / "ref", *args)
+        killed = run_killed_at(tmp_path / "killed", 6, *args)
+        stem = run_base(killed.res, "hopper", "copier")
+        assert max(by_iteration(read_rows(stem.with_suffix(".csv")))) == 6
+        assert [p.name for p in stem.with_suffix(".ckpt").glob("iter_*")] == ["iter_000004"]
+        r = ok(run_cli(killed.cwd, *args))
+        ref = ok(ref_future.result())
+    assert "resuming at iteration 5" in r.stdout, r.describe()
+    rows = read_rows(stem.with_suffix(".csv"))
+    assert_complete(rows, ["A", "B"], T // 2 // BATCH)
+    ref_rows = read_rows(run_base(ref.res, "hopper", "copier").with_suffix(".csv"))
+    assert without_wall(rows) == without_wall(ref_rows), "the resumed run differs from the uninterrupted one"
+
+
+@bug(
+    "a kill -9 after the last iteration's CSV rows are written but before the final checkpoint and the "
+    "'complete' metadata are (runner.run: log.append, then checkpoint.save, then write_json) leaves a run "
+    "that every rerun reports as 'complete' (runner.prepare decides completeness from the CSV alone: "
+    "last_iteration(csv) >= plan.iterations), so its .json keeps status 'running' forever and its checkpoint "
+    "holds the policies of an earlier iteration, not the final ones"
+)
+def test_kill_after_last_rows_before_final_checkpoint(base_run, tmp_path):
+    n = T // 2 // BATCH
+    args = [*TINY, "checkpoint_every=3"]  # checkpoints at 3, 6 and 8
+    killed = run_killed_at(tmp_path, n, *args)
+    stem = run_base(killed.res, "acrobot", "copier")
+    assert max(by_iteration(read_rows(stem.with_suffix(".csv")))) == n  # every row is on disk
+
+    ok(run_cli(tmp_path, *args))
+    meta = json.loads(stem.with_suffix(".json").read_text())
+    ckpts = [p.name for p in stem.with_suffix(".ckpt").glob("iter_*")]
+    rows = read_rows(stem.with_suffix(".csv"))
+    base_rows = read_rows(run_base(base_run.res, "acrobot", "copier").with_suffix(".csv"))
+    assert without_wall(rows) == without_wall(base_rows)
+    assert ckpts == [f"iter_{n:06d}"], f"final checkpoint missing: {ckpts}"
+    assert meta["status"] == "complete", f"status {meta['status']!r} after a rerun that exited 0"
+
+
 # ---------------------------------------------------------------------------- 4. determinism
 
 

@@ -1,4 +1,4 @@
 # MuJoCo Hopper, continuous actions. Paper split: A drops the even indices, B the odd ones.
 id: Hopper-v5
 default_views: odd_even
-lam: 0.1
+lam: 0.01

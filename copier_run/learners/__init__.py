@@ -83,9 +83,10 @@ class Learner:
             v = self.model.policy.predict_values(th.as_tensor(obs, dtype=th.float32))
         return v.numpy().reshape(-1)
 
-    def after_returns(self, obs: np.ndarray, t: np.ndarray, returns: np.ndarray) -> None:
-        if hasattr(self.model, "after_returns"):
-            self.model.after_returns(obs, t, returns)
+    def after_rollout(self, obs, t, rewards, episode_starts, last_done) -> None:
+        """Learner-specific work once a rollout is in the buffer (pg refits its baseline)."""
+        if hasattr(self.model, "after_rollout"):
+            self.model.after_rollout(obs, t, rewards, episode_starts, last_done)
 
 
 def build(cfg, obs_space: gym.Space, action_space: gym.Space, gamma: float | None, seed: int) -> Learner:

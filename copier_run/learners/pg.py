@@ -55,6 +55,31 @@ class LinearFeatureBaseline:
         return self.features(obs, t) @ self.coeffs
 
 
+def monte_carlo_returns(
+    rewards: np.ndarray, episode_starts: np.ndarray, last_done: np.ndarray, gamma: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Discounted returns-to-go without any bootstrap, and where they are complete.
+
+    ``rewards`` and ``episode_starts`` are (T, E); a step's return is complete when its episode
+    ended inside the rollout. The baseline is fitted on complete returns only: fitting it on returns
+    that contain its own bootstrapped predictions is a feedback loop that diverges on long episodes
+    (Swimmer's 1000 steps, cut every n_steps, blew up to 1e34 within 60 iterations).
+    """
+    T, E = rewards.shape
+    ret = np.zeros((T, E))
+    complete = np.zeros((T, E), dtype=bool)
+    g = np.zeros(E)
+    ok = last_done.astype(bool).copy()
+    for s in reversed(range(T)):
+        if s < T - 1:
+            ended = episode_starts[s + 1].astype(bool)  # step s was the last of its episode
+            g = np.where(ended, 0.0, g)
+            ok = np.where(ended, True, ok)
+        g = rewards[s] + gamma * g
+        ret[s], complete[s] = g, ok
+    return ret, complete
+
+
 class VPG(OnPolicyAlgorithm):
     """Vanilla policy gradient: one gradient step per batch on -mean(A_t log pi(a_t|s_t)).
 
@@ -118,9 +143,16 @@ class VPG(OnPolicyAlgorithm):
         """Baseline prediction for a batch of (view) observations at episode steps t."""
         return self.baseline.predict(obs, t)
 
-    def after_returns(self, obs: np.ndarray, t: np.ndarray, returns: np.ndarray) -> None:
-        """Refit the baseline on this batch's returns, for use on the next batch (as garage does)."""
-        self.baseline.fit(obs, t, returns)
+    def after_rollout(self, obs: np.ndarray, t: np.ndarray, rewards: np.ndarray, episode_starts: np.ndarray, last_done: np.ndarray) -> None:
+        """Refit the baseline on this batch's complete Monte-Carlo returns, for the next batch.
+
+        As garage does, the fit follows the advantage computation. ``obs`` and ``t`` are flat
+        (T * E, ...); ``rewards`` (un-bootstrapped) and ``episode_starts`` are (T, E).
+        """
+        ret, complete = monte_carlo_returns(rewards, episode_starts, last_done, self.gamma)
+        mask = complete.reshape(-1)
+        if mask.any():
+            self.baseline.fit(obs[mask], t[mask], ret.reshape(-1)[mask])
 
     def _setup_learn(self, total_timesteps, callback=None, reset_num_timesteps=True, tb_log_name="run", progress_bar=False):
         if reset_num_timesteps or self._last_obs is None:  # SB3 resets the envs: episodes restart
@@ -163,17 +195,19 @@ class VPG(OnPolicyAlgorithm):
         tracker.init_callback(self)
         if not super().collect_rollouts(env, tracker, rollout_buffer, n_rollout_steps):
             return False
+        raw_rewards = rollout_buffer.rewards.copy()
         for step, i, final_obs, t_final in truncations:  # SB3 bootstrapped with the value head
             with th.no_grad():
                 head = self.policy.predict_values(self.policy.obs_to_tensor(final_obs)[0]).item()
             base = self.rollout_values(np.asarray(final_obs)[None], np.array([t_final]))[0]
+            raw_rewards[step, i] -= self.gamma * head
             rollout_buffer.rewards[step, i] += self.gamma * (base - head)
         obs = rollout_buffer.observations.reshape(-1, *rollout_buffer.obs_shape)
         t = np.stack(t_hist).reshape(-1)
         rollout_buffer.values[:] = self.rollout_values(obs, t).reshape(rollout_buffer.values.shape)
         last_values = th.as_tensor(self.rollout_values(self._last_obs, steps))
         rollout_buffer.compute_returns_and_advantage(last_values, self._last_episode_starts)
-        self.after_returns(obs, t, rollout_buffer.returns.reshape(-1))
+        self.after_rollout(obs, t, raw_rewards, rollout_buffer.episode_starts, self._last_episode_starts)
         return True
 
     def train(self) -> None:
