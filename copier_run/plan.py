@@ -111,7 +111,7 @@ def make_plan(cfg: DictConfig) -> Plan:
     else:
         specs = [("full", [], ["full"], cfg.learner, cfg.total_timesteps, "learner")]
 
-    policies = []
+    policies, keys = [], []
     for name, train_views, evals, lcfg, budget, key in specs:
         batch = lcfg.n_steps * lcfg.n_envs
         iters = budget // batch
@@ -121,11 +121,17 @@ def make_plan(cfg: DictConfig) -> Plan:
                 f"gives policy {name} {budget} steps, less than one batch ({key}.n_steps x {key}.n_envs = {batch})",
             )
         policies.append(PolicySpec(name, train_views, evals, lcfg, budget, iters))
-    if len({p.iterations for p in policies}) > 1:
-        raise ConfigError(
-            "learner_b.n_steps", policies[-1].learner.n_steps,
-            "views train in lockstep, so every view's learner needs the same batch (n_steps x n_envs)",
-        )
+        keys.append(key)
+    first = policies[0].learner
+    for p, key in zip(policies[1:], keys[1:]):
+        if p.learner.n_steps * p.learner.n_envs != first.n_steps * first.n_envs:
+            bad, good = (key, keys[0]) if key != "learner" else (keys[0], key)
+            lb = cfg[bad]
+            raise ConfigError(
+                f"{bad}.n_steps", lb.n_steps,
+                f"views train in lockstep: {bad} has a batch of {lb.n_steps} x {lb.n_envs} = {lb.n_steps * lb.n_envs} "
+                f"steps but {good} has {cfg[good].n_steps} x {cfg[good].n_envs} = {cfg[good].n_steps * cfg[good].n_envs}",
+            )
     if method == "copier" and cfg.exchange.mode.value == "interactive":
         check_shared_actions("interactive", {v.name: action_space for v in views})
 

@@ -7,6 +7,7 @@ its learner's own gradient steps plus the auxiliary loss, and the iteration's ro
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 import time
@@ -132,7 +133,10 @@ def prepare(plan: Plan) -> str:
             "results_dir", plan.cfg.results_dir,
             f"{p.csv} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir",
         )
-    if p.csv.exists() and last_iteration(p.csv) >= plan.iterations:
+    # Complete only when the metadata says so (written after the final rows and checkpoint):
+    # a kill between those steps leaves a run that resumes from its last checkpoint instead.
+    status = json.loads(p.meta.read_text()).get("status") if p.meta.exists() else None
+    if status == "complete" and p.csv.exists() and last_iteration(p.csv) >= plan.iterations:
         return "complete"
     return "resume"
 

@@ -152,10 +152,6 @@ def assert_complete(rows: list[dict], views: list[str], n: int) -> None:
 # ------------------------------------------------------------------------------- 1. bad inputs
 
 
-def bug(reason: str):
-    return pytest.mark.xfail(strict=True, reason=f"BUG: {reason}")
-
-
 #: (id, overrides, key, value): the message must name key and value on one line of stderr
 BAD = [
     ("env-group", ["env=nosuch"], "env", "nosuch"),
@@ -181,16 +177,7 @@ BAD = [
     ("seed-string", ["seed=abc"], "seed", "abc"),
     ("seed-negative", ["seed=-1"], "seed", "-1"),
     ("unknown-key", ["nosuchkey=1"], "nosuchkey", None),
-    pytest.param(
-        "learner-a-batch", ["learner_a=ppo"], "learner_a.n_steps", "256",
-        marks=bug(
-            "learner_a=ppo (ppo.yaml: n_steps=256 x n_envs=8) against learner.n_steps=64 x n_envs=4 is rejected "
-            "as 'learner_b.n_steps=64: views train in lockstep...': plan.make_plan hard-codes the key "
-            "'learner_b.n_steps' and the value policies[-1].learner.n_steps, naming a key that is not set "
-            "(and the value of `learner`) instead of learner_a"
-        ),
-        id="learner-a-batch",
-    ),
+    ("learner-a-batch", ["learner_a=ppo"], "learner_a.n_steps", "256"),
 ]
 
 
@@ -432,13 +419,6 @@ def test_resume_mujoco_and_mixed_learners_matches_uninterrupted_run(tmp_path):
     assert without_wall(rows) == without_wall(ref_rows), "the resumed run differs from the uninterrupted one"
 
 
-@bug(
-    "a kill -9 after the last iteration's CSV rows are written but before the final checkpoint and the "
-    "'complete' metadata are (runner.run: log.append, then checkpoint.save, then write_json) leaves a run "
-    "that every rerun reports as 'complete' (runner.prepare decides completeness from the CSV alone: "
-    "last_iteration(csv) >= plan.iterations), so its .json keeps status 'running' forever and its checkpoint "
-    "holds the policies of an earlier iteration, not the final ones"
-)
 def test_kill_after_last_rows_before_final_checkpoint(base_run, tmp_path):
     n = T // 2 // BATCH
     args = [*TINY, "checkpoint_every=3"]  # checkpoints at 3, 6 and 8
