@@ -9,6 +9,7 @@ defaults:
   - learner_b: null
   - exchange: interactive
   - _self_
+  - experiment: null    # presets that compose the groups: experiment=control_table
   - override hydra/job_logging: none
 
 method: copier
