@@ -50,8 +50,9 @@ class EnvConfig:
     default_views: str = "first_second"
     #: per-env default weight of the auxiliary loss (top-level ``lam`` refers to it)
     lam: float = 0.1
-    #: discount used by every learner on this env (None: the learner's own ``gamma``)
-    gamma: Optional[float] = None
+    #: learner settings this env needs, applied over every view's learner config (e.g. Swimmer's
+    #: discount); any LearnerConfig key, overridable as env.learner.gamma=...
+    learner: dict[str, Any] = field(default_factory=dict)
     #: keyword arguments for ``gymnasium.make``
     kwargs: dict[str, Any] = field(default_factory=dict)
 

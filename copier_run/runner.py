@@ -95,7 +95,7 @@ def build_agents(plan: Plan) -> list[Agent]:
             inputs = ViewInput(spec.train_views[0])
             evals = [(spec.name, inputs)]
         obs_space = gym.spaces.Box(-np.inf, np.inf, (inputs.dim,), np.float32)
-        learner = learners.build(lcfg, obs_space, plan.action_space, cfg.env.gamma, int(seeds[2 * j] % 2**31))
+        learner = learners.build(lcfg, obs_space, plan.action_space, int(seeds[2 * j] % 2**31))
         kwargs = OmegaConf.to_container(cfg.env.kwargs)
         env_seed = cfg.seed * 10_000 + j * 100
         collector = Collector(make_envs(cfg.env.id, kwargs, lcfg.n_envs, env_seed), plan.action_space, int(seeds[2 * j + 1]))

@@ -26,7 +26,7 @@ def cfg(**kw):
 
 
 def learner(action_space, seed=0, **kw):
-    return build(cfg(**kw), OBS, action_space, None, seed)
+    return build(cfg(**kw), OBS, action_space, seed)
 
 
 # --------------------------------------------------------------------------- kl()

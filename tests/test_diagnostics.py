@@ -138,7 +138,7 @@ def side(name, indices, seed, space):
     v = View(name, tuple(indices), 4)
     cfg = OmegaConf.structured(LearnerConfig)
     cfg.n_envs, cfg.n_steps, cfg.net_arch = 1, 4, [8]
-    lrn = build(cfg, gym.spaces.Box(-np.inf, np.inf, (v.dim,), np.float32), space, None, seed)
+    lrn = build(cfg, gym.spaces.Box(-np.inf, np.inf, (v.dim,), np.float32), space, seed)
     with th.no_grad():
         lrn.policy.action_net.weight.normal_(0, 1, generator=th.Generator().manual_seed(seed))
     return Side(name, lrn, ViewInput(v), None)

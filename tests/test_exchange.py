@@ -49,7 +49,7 @@ def sides_for(returns_per_view, split="first_second", space=DISCRETE):
     for j, (v, rets) in enumerate(zip(views, returns_per_view)):
         inp = ViewInput(v)
         obs_space = gym.spaces.Box(-np.inf, np.inf, (inp.dim,), np.float32)
-        lrn = build(cfg, obs_space, space, None, seed=j)
+        lrn = build(cfg, obs_space, space, seed=j)
         with th.no_grad():  # make the policies clearly different
             lrn.policy.action_net.weight.normal_(0, 1.0, generator=th.Generator().manual_seed(10 + j))
         out.append(Side(v.name, lrn, inp, fake_rollout(rets, seed=100 + j, space=space)))

@@ -29,7 +29,9 @@ def lcfg(**kw):
 
 def make_learner(obs_dim, space, seed=0, gamma=None, **kw):
     obs_space = gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32)
-    lrn = build(lcfg(**kw), obs_space, space, gamma, seed)
+    if gamma is not None:
+        kw["gamma"] = gamma
+    lrn = build(lcfg(**kw), obs_space, space, seed)
     with th.no_grad():  # spread the action distribution so that the checks are not near-trivial
         g = th.Generator().manual_seed(seed + 7)
         lrn.policy.action_net.weight.copy_(th.randn(lrn.policy.action_net.weight.shape, generator=g))

@@ -89,7 +89,7 @@ class Learner:
             self.model.after_rollout(obs, t, rewards, episode_starts, last_done)
 
 
-def build(cfg, obs_space: gym.Space, action_space: gym.Space, gamma: float | None, seed: int) -> Learner:
+def build(cfg, obs_space: gym.Space, action_space: gym.Space, seed: int) -> Learner:
     """An SB3 model for ``cfg`` (a LearnerConfig) with the paper's policy class, aux loss attached."""
     policy_kwargs = dict(
         net_arch=dict(pi=list(cfg.net_arch), vf=list(cfg.net_arch)),
@@ -104,7 +104,7 @@ def build(cfg, obs_space: gym.Space, action_space: gym.Space, gamma: float | Non
     common = dict(
         learning_rate=cfg.learning_rate,
         n_steps=cfg.n_steps,
-        gamma=cfg.gamma if gamma is None else gamma,
+        gamma=cfg.gamma,
         ent_coef=cfg.ent_coef,
         max_grad_norm=cfg.max_grad_norm,
         policy_kwargs=policy_kwargs,
