@@ -8,7 +8,7 @@ Checks that need more than a type (index ranges, positivity, a registered env id
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, make_dataclass
 from enum import Enum
 from typing import Any, Optional
 
@@ -51,8 +51,8 @@ class EnvConfig:
     #: per-env default weight of the auxiliary loss (top-level ``lam`` refers to it)
     lam: float = 0.1
     #: learner settings this env needs, applied over every view's learner config (e.g. Swimmer's
-    #: discount); any LearnerConfig key, overridable as env.learner.gamma=...
-    learner: dict[str, Any] = field(default_factory=dict)
+    #: discount): any LearnerConfig key; unset (null) keys leave the learner's own value
+    learner: "LearnerOverrides" = field(default_factory=lambda: LearnerOverrides())
     #: keyword arguments for ``gymnasium.make``
     kwargs: dict[str, Any] = field(default_factory=dict)
 
@@ -95,6 +95,14 @@ class LearnerConfig:
     ortho_init: bool = True
     #: ridge coefficient of the linear feature baseline (pg only)
     baseline_reg: float = 1e-5
+
+
+#: LearnerConfig with every field optional and unset: what an env may change in any learner
+LearnerOverrides = make_dataclass(
+    "LearnerOverrides",
+    [(f.name, f"Optional[{f.type}]", field(default=None)) for f in fields(LearnerConfig)],
+)
+LearnerOverrides.__module__ = __name__  # so that its string annotations resolve in this module
 
 
 @dataclass

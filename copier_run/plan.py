@@ -95,12 +95,9 @@ def make_plan(cfg: DictConfig) -> Plan:
     custom = {k: (list(cfg.views[k]) if cfg.views[k] is not None else None) for k in ("a", "b", "c", "d")}
     views_name, views = make_views(split, custom, n)
 
-    env_learner = OmegaConf.to_container(cfg.env.learner)
+    env_learner = {k: v for k, v in OmegaConf.to_container(cfg.env.learner).items() if v is not None}
     for key in ("learner", "learner_a", "learner_b"):
         if cfg.get(key) is not None:
-            unknown = sorted(set(env_learner) - set(cfg[key].keys()))
-            if unknown:
-                raise ConfigError(f"env.learner.{unknown[0]}", env_learner[unknown[0]], "is not a learner setting")
             with open_dict(cfg):  # the env's own learner settings win over the learner group's
                 cfg[key] = OmegaConf.merge(cfg[key], env_learner)
             learners.check(cfg[key], key)
