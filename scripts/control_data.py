@@ -110,33 +110,32 @@ def read_run(csv_path: Path, method: str) -> pd.DataFrame:
             except ValueError:
                 raise DataError(csv_path, f"malformed: line {lineno}: {col}={r[col]!r} is not a number") from None
         records.append(r)
-    d = pd.DataFrame.from_records(records, columns=COLUMNS)
-
     views = METHOD_VIEWS[method]
-    found = sorted(set(d["view"]))
+    found = sorted({r["view"] for r in records})
     if found != sorted(views):
         raise DataError(csv_path, f"malformed: views {found} in the rows, expected {list(views)} for method {method}")
-    last = int(d["iteration"].max())
+    last = max(r["iteration"] for r in records)
     if last < n_iter:
         raise DataError(csv_path, f"partial run: last iteration {last} < the {n_iter} iterations of {meta_path.name}")
     if last > n_iter:
         raise DataError(csv_path, f"malformed: iteration {last} beyond the {n_iter} iterations of {meta_path.name}")
     want = list(range(1, n_iter + 1))
     for v in views:
-        its = sorted(d.loc[d["view"] == v, "iteration"])
+        its = sorted(r["iteration"] for r in records if r["view"] == v)
         if its != want:
             gaps = sorted(set(want) - set(its))
             dups = sorted({i for i in its if its.count(i) > 1})
             what = f"iterations {gaps[:5]} missing" if gaps else f"iterations {dups[:5]} repeated"
             raise DataError(csv_path, f"malformed: view {v}: {what}")
-    d = d.sort_values(["iteration", "view"], kind="stable").reset_index(drop=True)
-    final = d[d["iteration"] == n_iter]
-    for r in final.itertuples():
-        if not math.isfinite(r.return_mean):
-            raise DataError(csv_path, f"malformed: view {r.view}: return_mean at the last iteration {n_iter} is {r.return_mean}")
-        if method == "copier" and not math.isfinite(r.kl):
-            raise DataError(csv_path, f"malformed: view {r.view}: kl at the last iteration {n_iter} is {r.kl}")
-    return d
+    records.sort(key=lambda r: (r["iteration"], r["view"]))
+    for r in records:
+        if r["iteration"] != n_iter:
+            continue
+        if not math.isfinite(r["return_mean"]):
+            raise DataError(csv_path, f"malformed: view {r['view']}: return_mean at the last iteration {n_iter} is {r['return_mean']}")
+        if method == "copier" and not math.isfinite(r["kl"]):
+            raise DataError(csv_path, f"malformed: view {r['view']}: kl at the last iteration {n_iter} is {r['kl']}")
+    return pd.DataFrame.from_records(records, columns=COLUMNS)
 
 
 @dataclass

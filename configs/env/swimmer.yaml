@@ -2,3 +2,13 @@
 id: Swimmer-v5
 default_views: odd_even
 lam: 0.1
+# Swimmer rewards forward progress over the whole 1000-step episode, so a short horizon hides it:
+# rl-baselines3-zoo trains it with gamma = 0.9999. With gamma = 0.99 our VPG stayed near 20-30
+# (the paper reports ~100-109). Rollouts of 1024 steps in 2 envs (the same 2048-step batch) hold
+# one whole episode per env, as garage samples whole paths, so the linear baseline is fitted on
+# complete returns every iteration. Measured on the full state at 512k steps (one seed, evaluation
+# every 25 iterations): gamma 0.99 -> 6-24, 0.995 -> 20-27, 0.9999 -> 62-210 (see README).
+learner:
+  gamma: 0.9999
+  n_steps: 1024
+  n_envs: 2

@@ -1,0 +1,463 @@
+"""The control experiment's table and figure scripts (scripts/control_table.py, control_figure.py).
+
+Synthetic run folders with known final returns are written under pytest's temporary folders with
+the runner's own writer (``copier_run.records.CsvLog``, the exact ``COLUMNS``) and a matching
+``.json`` (status complete, iterations). The scripts are run in-process through ``main(argv)``
+(loaded by file path) and, for the CLI and byte-for-byte checks, as subprocesses.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import shutil
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from copier_run.records import COLUMNS, CsvLog, truncate, write_json
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPTS = ROOT / "scripts"
+SEEDS = [0, 1, 2, 3, 4]
+ENVS = {"acrobot": "first_second", "swimmer": "odd_even", "hopper": "odd_even"}
+ENV_TITLES = {"acrobot": "Acrobot", "swimmer": "Swimmer", "hopper": "Hopper"}
+ROWS = [
+    ("A (CoPiEr)", "copier", "A"), ("A (PG)", "single", "A"), ("A (All)", "union", "A"),
+    ("B (CoPiEr)", "copier", "B"), ("B (PG)", "single", "B"), ("B (All)", "union", "B"),
+    ("A + B", "full", "full"),
+]
+VIEWS = {"copier": ["A", "B"], "single": ["A", "B"], "union": ["A", "B"], "full": ["full"]}
+#: CoPiEr spends the budget on two views, so it runs half the iterations of the baselines
+ITERATIONS = {"copier": 2, "single": 4, "union": 4, "full": 4}
+BATCH = 100
+CSV_COLUMNS = ["row", "env", "mean", "std", "n", "n_expected", "iqm", "ci_low", "ci_high"]
+KL_ROW = "final KL (CoPiEr)"
+
+BASE = {"acrobot": -150.0, "swimmer": 100.0, "hopper": 200.0}
+METHOD_OFF = {"copier": 40.0, "single": 10.0, "union": -20.0, "full": 60.0}
+VIEW_OFF = {"A": 5.0, "B": -7.5, "full": 0.0}
+SPREAD = [3.0, -1.5, 7.25, -4.0, 12.5]  # skewed, so the IQM differs from the mean
+KL_SCALE = {"acrobot": 0.01, "swimmer": 0.2, "hopper": 2.0}
+#: one cell given by hand: Acrobot, A (CoPiEr)
+HAND = [-80.0, -90.0, -85.0, -95.0, -82.0]
+
+
+def final_return(env: str, method: str, view: str, seed: int) -> float:
+    if (env, method, view) == ("acrobot", "copier", "A"):
+        return HAND[seed]
+    return BASE[env] + METHOD_OFF[method] + VIEW_OFF[view] + SPREAD[seed] * (1.0 + 0.5 * len(view))
+
+
+def final_kl(env: str, view: str, seed: int) -> float:
+    return KL_SCALE[env] * (seed + 1) * (1.0 if view == "A" else 3.0)
+
+
+def write_run(root: Path, env: str, method: str, seed: int) -> Path:
+    """One complete run's CSV (with CsvLog, the runner's writer) and JSON; evaluated at even
+    iterations and the last one."""
+    n = ITERATIONS[method]
+    path = root / env / ENVS[env] / method / f"seed_{seed}.csv"
+    log = CsvLog(path)
+    for it in range(1, n + 1):
+        rows = []
+        evaluated = it % 2 == 0 or it == n
+        for v in VIEWS[method]:
+            final = final_return(env, method, v, seed)
+            ret = (final if it == n else final - 20.0 * (n - it)) if evaluated else float("nan")
+            kl = final_kl(env, v, seed) * (1.0 + (n - it)) if method == "copier" else float("nan")
+            total = (2 if method in ("copier", "single") else 1) * BATCH * it
+            rows.append({
+                "iteration": it, "view": v, "timesteps": BATCH * it, "total_timesteps": total,
+                "return_mean": ret, "return_std": 1.0 if evaluated else float("nan"), "train_return_mean": ret - 1.0,
+                "kl": kl, "aux_loss": kl / 2 if method == "copier" else float("nan"),
+                "lam": 0.01 if method == "copier" else 0.0, "teacher": "", "entropy": 0.5,
+                "agreement": 0.75, "theorem2_bound": float("nan"), "wall_time_s": 0.5 * it,
+            })
+        log.append(rows)
+    write_json(path.with_suffix(".json"), {"status": "complete", "iterations": n, "started": "x"})
+    return path
+
+
+@pytest.fixture(scope="module")
+def complete(tmp_path_factory) -> Path:
+    """Every cell, every seed; shared by the module, so tests must not modify it."""
+    root = tmp_path_factory.mktemp("control")
+    for env in ENVS:
+        for method in VIEWS:
+            for s in SEEDS:
+                write_run(root, env, method, s)
+    return root
+
+
+@pytest.fixture
+def results(complete, tmp_path) -> Path:
+    """A private, modifiable copy of the complete run folders."""
+    dst = tmp_path / "control"
+    shutil.copytree(complete, dst)
+    return dst
+
+
+@pytest.fixture
+def one_cell(tmp_path) -> Path:
+    """Only swimmer/odd_even/union, every seed (the other cells are missing), modifiable. (Small on
+    purpose: deleting files is slow on some disks and pytest deletes old temporary folders.)"""
+    root = tmp_path / "control"
+    for s in SEEDS:
+        write_run(root, "swimmer", "union", s)
+    return root
+
+
+def load_script(name: str):
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def table():
+    return load_script("control_table")
+
+
+@pytest.fixture(scope="module")
+def figure():
+    return load_script("control_figure")
+
+
+def run_table(table, results: Path, out: Path, *extra: str) -> int:
+    return table.main(["--results", str(results), "--out", str(out), "--seeds", *map(str, SEEDS), *extra])
+
+
+def read_csv(out: Path) -> pd.DataFrame:
+    return pd.read_csv(out / "control.csv")
+
+
+def cell(d: pd.DataFrame, row: str, env: str) -> pd.Series:
+    r = d[(d["row"] == row) & (d["env"] == env)]
+    assert len(r) == 1, (row, env)
+    return r.iloc[0]
+
+
+def md_row(md: str, label: str, table_index: int = 0) -> list[str]:
+    """The cells of the row ``label`` in the first (0) or second (1) markdown table."""
+    hits = [line for line in md.splitlines() if line.startswith(f"| {label} |")]
+    return [c.strip() for c in hits[table_index].strip("|").split("|")][1:]
+
+
+def bootstrap_ci(x: list[float]) -> tuple[float, float]:
+    ci = stats.bootstrap(
+        (np.asarray(x),), lambda s, axis: stats.trim_mean(s, 0.25, axis=axis), n_resamples=9999, vectorized=True,
+        confidence_level=0.95, method="percentile", rng=np.random.default_rng(0),
+    ).confidence_interval
+    return float(ci.low), float(ci.high)
+
+
+# ----------------------------------------------------------------------------------------- table
+
+
+def test_cells_mean_std_n(table, complete, tmp_path, capsys):
+    out = tmp_path / "tables"
+    assert run_table(table, complete, out) == 0
+    assert capsys.readouterr().err == ""  # nothing missing, nothing to report
+    d = read_csv(out)
+    # the hand-computed cell: mean -86.4, deviations 6.4 -3.6 1.4 -8.6 4.4 -> sum of squares 149.2
+    hand = cell(d, "A (CoPiEr)", "acrobot")
+    assert hand["mean"] == pytest.approx(-86.4, abs=1e-6)
+    assert hand["std"] == pytest.approx(math.sqrt(149.2 / 4), abs=1e-6)
+    assert hand["n"] == 5 and hand["n_expected"] == 5
+    md = (out / "control.md").read_text(encoding="utf-8")
+    assert md_row(md, "A (CoPiEr)")[0] == "−86.40 ± 6.11"
+    for label, method, view in ROWS:
+        for env in ENVS:
+            x = [final_return(env, method, view, s) for s in SEEDS]
+            c = cell(d, label, env)
+            assert c["mean"] == pytest.approx(statistics.mean(x), abs=1e-6)
+            assert c["std"] == pytest.approx(statistics.stdev(x), abs=1e-6)  # sample std, ddof=1
+            assert c["n"] == 5
+    # the table's layout is the paper's
+    first = md.split("## ")[0]
+    labels = [line.split("|")[1].strip() for line in first.splitlines() if line.startswith("| ") and "---" not in line]
+    assert labels == ["", *[r[0] for r in ROWS]]
+    assert "| | Acrobot | Swimmer | Hopper |" in md
+    swimmer_b_pg = [final_return("swimmer", "single", "B", s) for s in SEEDS]
+    assert md_row(md, "B (PG)")[1] == f"{statistics.mean(swimmer_b_pg):.2f} ± {statistics.stdev(swimmer_b_pg):.2f}"
+    tex = (out / "control.tex").read_text(encoding="utf-8")
+    assert "A (CoPiEr) & $-86.40 \\pm 6.11$ &" in tex
+    assert tex.count("\\begin{tabular}") == 2
+
+
+def test_iqm_and_bootstrap_ci(table, complete, tmp_path):
+    out = tmp_path / "tables"
+    assert run_table(table, complete, out) == 0
+    d = read_csv(out)
+    # by hand: sorted -95 -90 -85 -82 -80, a quarter of 5 trims one from each end
+    assert cell(d, "A (CoPiEr)", "acrobot")["iqm"] == pytest.approx((-90 - 85 - 82) / 3, abs=1e-6)
+    for label, method, view in ROWS:
+        for env in ENVS:
+            x = [final_return(env, method, view, s) for s in SEEDS]
+            c = cell(d, label, env)
+            assert c["iqm"] == pytest.approx(stats.trim_mean(x, 0.25), abs=1e-6)
+            assert c["iqm"] != pytest.approx(c["mean"], abs=1e-3)  # the skewed spread: not the mean
+            lo, hi = bootstrap_ci(x)
+            assert c["ci_low"] == pytest.approx(lo, abs=1e-6) and c["ci_high"] == pytest.approx(hi, abs=1e-6)
+            assert c["ci_low"] < c["iqm"] < c["ci_high"]
+    md = (out / "control.md").read_text(encoding="utf-8")
+    lo, hi = bootstrap_ci(HAND)
+    assert md_row(md, "A (CoPiEr)", 1)[0] == f"−85.67 [{lo:.2f}, {hi:.2f}]".replace("-", "−")
+
+
+def test_final_kl_row(table, complete, tmp_path):
+    out = tmp_path / "tables"
+    assert run_table(table, complete, out) == 0
+    d = read_csv(out)
+    for env in ENVS:
+        per_seed = [(final_kl(env, "A", s) + final_kl(env, "B", s)) / 2 for s in SEEDS]
+        assert cell(d, KL_ROW, env)["mean"] == pytest.approx(statistics.mean(per_seed), abs=1e-6)
+        assert cell(d, KL_ROW, env)["n"] == 5
+    # (1 + 3) / 2 * scale * mean(seed + 1) = 2 * scale * 3
+    md = (out / "control.md").read_text(encoding="utf-8")
+    assert md_row(md, KL_ROW, 0) == ["0.06", "1.2", "12"]
+    assert "final KL (CoPiEr) & $0.06$ & $1.2$ & $12$" in (out / "control.tex").read_text(encoding="utf-8")
+
+
+def test_csv_reads_back_tidy(table, complete, tmp_path):
+    out = tmp_path / "tables"
+    assert run_table(table, complete, out) == 0
+    d = read_csv(out)
+    assert list(d.columns) == CSV_COLUMNS
+    expected = [(label, env) for label, _, _ in ROWS for env in ENVS] + [(KL_ROW, env) for env in ENVS]
+    assert list(zip(d["row"], d["env"])) == expected
+    for c in ["mean", "std", "iqm", "ci_low", "ci_high"]:
+        assert d[c].dtype == float and d[c].notna().all()
+    assert d["n"].dtype.kind == "i" and (d["n_expected"] == 5).all()
+    # fixed float format
+    lines = (out / "control.csv").read_text().splitlines()
+    assert lines[0] == ",".join(CSV_COLUMNS)
+    assert lines[1].startswith("A (CoPiEr),acrobot,-86.400000,")
+
+
+def test_missing_seeds_are_reported_in_the_cell(table, results, tmp_path, capsys):
+    folder = results / "hopper" / "odd_even" / "single"
+    for s in (3, 4):
+        for ext in (".csv", ".json"):
+            (folder / f"seed_{s}{ext}").unlink()
+    out = tmp_path / "tables"
+    assert run_table(table, results, out) == 0
+    err = capsys.readouterr().err
+    assert "hopper/odd_even/single" in err and "seeds 3 4" in err and "n=3 of 5" in err
+    d = read_csv(out)
+    for label, view in (("A (PG)", "A"), ("B (PG)", "B")):
+        x = [final_return("hopper", "single", view, s) for s in (0, 1, 2)]
+        c = cell(d, label, "hopper")
+        assert c["n"] == 3 and c["n_expected"] == 5
+        assert c["mean"] == pytest.approx(statistics.mean(x), abs=1e-6)
+        assert c["std"] == pytest.approx(statistics.stdev(x), abs=1e-6)
+    md = (out / "control.md").read_text(encoding="utf-8")
+    assert md_row(md, "A (PG)")[2].endswith("(n=3 of 5)")
+    assert md_row(md, "B (PG)", 1)[2].endswith("(n=3 of 5)")
+    assert not md_row(md, "A (PG)")[1].endswith(")")  # full cells carry no note
+    assert "($n=3$ of 5)" in (out / "control.tex").read_text(encoding="utf-8")
+
+
+def test_seeds_not_asked_for_are_ignored(table, complete, tmp_path):
+    out = tmp_path / "tables"
+    assert table.main(["--results", str(complete), "--out", str(out), "--seeds", "0", "1", "2"]) == 0
+    c = cell(read_csv(out), "A (CoPiEr)", "acrobot")
+    assert c["n"] == 3 and c["n_expected"] == 3
+    assert c["mean"] == pytest.approx(statistics.mean(HAND[:3]), abs=1e-6)
+    assert " of 3)" not in (out / "control.md").read_text(encoding="utf-8")
+
+
+def test_missing_cell_shows_dash_and_strict_fails(table, results, tmp_path, capsys):
+    shutil.rmtree(results / "hopper" / "odd_even" / "full")
+    out = tmp_path / "tables"
+    assert run_table(table, results, out) == 0
+    err = capsys.readouterr().err
+    assert "missing: hopper/odd_even/full" in err
+    md = (out / "control.md").read_text(encoding="utf-8")
+    assert md_row(md, "A + B") [2] == "—" and md_row(md, "A + B", 1)[2] == "—"
+    assert md_row(md, "A + B")[0] != "—"
+    assert "A + B & " in (out / "control.tex").read_text(encoding="utf-8")
+    c = cell(read_csv(out), "A + B", "hopper")
+    assert c["n"] == 0 and math.isnan(c["mean"])
+
+    strict_out = tmp_path / "strict"
+    assert run_table(table, results, strict_out, "--strict") == 2
+    assert "error: missing: hopper/odd_even/full" in capsys.readouterr().err
+    assert not strict_out.exists()
+
+
+def test_strict_fails_on_missing_seed_and_passes_when_complete(table, results, tmp_path, capsys):
+    assert run_table(table, results, tmp_path / "ok", "--strict") == 0
+    assert (tmp_path / "ok" / "control.md").exists()
+    (results / "swimmer" / "odd_even" / "copier" / "seed_2.csv").unlink()
+    assert run_table(table, results, tmp_path / "strict", "--strict") == 2
+    err = capsys.readouterr().err
+    assert "error: missing: swimmer/odd_even/copier: seeds 2" in err
+    assert not (tmp_path / "strict").exists()
+
+
+def _bad_header(p: Path):
+    lines = p.read_text().splitlines(keepends=True)
+    lines[0] = lines[0].replace("return_mean", "return")
+    p.write_text("".join(lines))
+
+
+def _unparsable(p: Path):
+    lines = p.read_text().splitlines(keepends=True)
+    fields = lines[-1].split(",")
+    fields[COLUMNS.index("return_mean")] = "-8O.5"
+    lines[-1] = ",".join(fields)
+    p.write_text("".join(lines))
+
+
+def _no_rows(p: Path):
+    p.write_text(",".join(COLUMNS) + "\n")
+
+
+def _running(p: Path):
+    write_json(p.with_suffix(".json"), {"status": "running", "iterations": ITERATIONS["union"]})
+
+
+def _fewer_iterations(p: Path):
+    truncate(p, ITERATIONS["union"] - 1)  # the JSON still says complete, 4 iterations
+
+
+def _no_json(p: Path):
+    p.with_suffix(".json").unlink()
+
+
+BAD = {
+    "bad_header": (_bad_header, "header"),
+    "unparsable": (_unparsable, "'-8O.5' is not a number"),
+    "no_rows": (_no_rows, "no rows"),
+    "status_running": (_running, "status 'running'"),
+    "fewer_iterations": (_fewer_iterations, "last iteration 3 < the 4 iterations"),
+    "no_json": (_no_json, "no metadata"),
+}
+
+
+@pytest.mark.parametrize("script", ["table", "figure"])
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_run_file_exits_2_naming_it_and_writes_nothing(request, script, case, one_cell, tmp_path, capsys):
+    mod = request.getfixturevalue(script)
+    spoil, reason = BAD[case]
+    bad = one_cell / "swimmer" / "odd_even" / "union" / "seed_3.csv"
+    spoil(bad)
+    out = tmp_path / "out"
+    assert mod.main(["--results", str(one_cell), "--out", str(out)]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if ": error: " in line]
+    assert len(err) == 1, err  # one line, for the one bad file (the other cells are only missing)
+    assert str(bad) in err[0] and reason in err[0]
+    assert not out.exists()
+
+
+def test_bad_file_does_not_touch_existing_outputs(table, one_cell, tmp_path):
+    out = tmp_path / "tables"
+    assert run_table(table, one_cell, out) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    _unparsable(one_cell / "swimmer" / "odd_even" / "union" / "seed_0.csv")
+    assert run_table(table, one_cell, out) == 2
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_rerun_is_byte_identical(table, complete, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert run_table(table, complete, a) == 0
+    first = {n: (a / n).read_bytes() for n in ("control.md", "control.tex", "control.csv")}
+    assert run_table(table, complete, a) == 0  # again, into the same folder
+    # and as the documented CLI, from another working directory (the sys.path trick)
+    cmd = [sys.executable, str(SCRIPTS / "control_table.py"), "--results", str(complete), "--out", str(b), "--seeds", *map(str, SEEDS)]
+    p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    for n, data in first.items():
+        assert (a / n).read_bytes() == data
+        assert (b / n).read_bytes() == data
+    assert sorted(x.name for x in b.iterdir()) == ["control.csv", "control.md", "control.tex"]  # no temp files left
+
+
+def test_cli_bad_file_exit_code(one_cell, tmp_path):
+    bad = one_cell / "swimmer" / "odd_even" / "union" / "seed_1.csv"
+    _running(bad)
+    cmd = [sys.executable, str(SCRIPTS / "control_table.py"), "--results", str(one_cell), "--out", str(tmp_path / "t")]
+    p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert str(bad) in p.stderr and not (tmp_path / "t").exists()
+
+
+# ---------------------------------------------------------------------------------------- figure
+
+
+def test_figure_lines_and_x_axis(figure, complete):
+    res = figure.cd.load(complete, SEEDS)
+    assert res.errors == []
+    fig = figure.figure(res)
+    try:
+        axes = fig.axes
+        assert [ax.get_title() for ax in axes] == [ENV_TITLES[e] for e in ENVS]
+        for ax, env in zip(axes, ENVS):
+            lines = {ln.get_label(): ln for ln in ax.get_lines()}
+            assert sorted(lines) == sorted(r[0] for r in ROWS)
+            for label, method, view in ROWS:
+                x, y = lines[label].get_data()
+                n = ITERATIONS[method]
+                evaluated = [it for it in range(1, n + 1) if it % 2 == 0 or it == n]
+                # CoPiEr: both views' samples (total_timesteps); the others: the policy's own
+                per_it = 2 * BATCH if method == "copier" else BATCH
+                assert list(x) == [per_it * it for it in evaluated]
+                finals = [final_return(env, method, view, s) for s in SEEDS]
+                assert y[-1] == pytest.approx(statistics.mean(finals))
+            assert len(ax.collections) == 7  # one shaded band per line
+        legend = fig.legends[0]
+        assert [t.get_text() for t in legend.get_texts()] == [r[0] for r in ROWS]
+    finally:
+        figure.plt.close(fig)
+
+
+def test_figure_band_is_one_sample_std(figure, complete):
+    res = figure.cd.load(complete, SEEDS)
+    c = figure.curve(res.cells[("hopper", "union")], "B")
+    finals = [final_return("hopper", "union", "B", s) for s in SEEDS]
+    assert list(c["x"]) == [200, 400]
+    assert c["mean"].iloc[-1] == pytest.approx(statistics.mean(finals))
+    assert c["std"].iloc[-1] == pytest.approx(statistics.stdev(finals))
+    assert list(c["n"]) == [5, 5]
+
+
+def test_figure_writes_png_and_pdf_identically(figure, complete, tmp_path):
+    outs = [tmp_path / "f1", tmp_path / "f2"]
+    assert figure.main(["--results", str(complete), "--out", str(outs[0])]) == 0
+    # the second time as the documented CLI, in a fresh process and another working directory
+    cmd = [sys.executable, str(SCRIPTS / "control_figure.py"), "--results", str(complete), "--out", str(outs[1])]
+    p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    png, pdf = (outs[0] / "control.png").read_bytes(), (outs[0] / "control.pdf").read_bytes()
+    assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 10_000
+    assert pdf.startswith(b"%PDF-") and b"CreationDate" not in pdf
+    assert (outs[1] / "control.png").read_bytes() == png
+    assert (outs[1] / "control.pdf").read_bytes() == pdf
+    assert sorted(x.name for x in outs[1].iterdir()) == ["control.pdf", "control.png"]
+
+
+def test_figure_missing_cell_and_strict(figure, one_cell, tmp_path, capsys):
+    out = tmp_path / "fig"
+    assert figure.main(["--results", str(one_cell), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "missing: acrobot/first_second/union" in err and "missing: swimmer/odd_even/union" not in err
+    assert (out / "control.png").exists() and (out / "control.pdf").exists()
+    fig = figure.figure(figure.cd.load(one_cell, SEEDS))
+    try:
+        drawn = [sorted(ln.get_label() for ln in ax.get_lines()) for ax in fig.axes]
+        assert drawn == [[], ["A (All)", "B (All)"], []]  # only the cell with runs
+        assert "no runs: A (CoPiEr)" in fig.axes[1].get_title()
+    finally:
+        figure.plt.close(fig)
+    assert figure.main(["--results", str(one_cell), "--out", str(tmp_path / "strict"), "--strict"]) == 2
+    assert not (tmp_path / "strict").exists()
