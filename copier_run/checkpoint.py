@@ -30,6 +30,7 @@ def _model_state(model) -> dict:
     extra = {"num_timesteps": model.num_timesteps, "_n_updates": model._n_updates}
     if hasattr(model, "baseline"):
         extra["baseline_coeffs"] = model.baseline.coeffs
+        extra["episodes"] = model.episodes
     return extra
 
 
@@ -80,6 +81,7 @@ def load(path: Path, agents) -> dict:
         model._n_updates = s["model"]["_n_updates"]
         if "baseline_coeffs" in s["model"]:
             model.baseline.coeffs = s["model"]["baseline_coeffs"]
+            model.episodes = s["model"]["episodes"]
         a.learner.aux.rng.bit_generator.state = s["aux_rng"]
         a.collector.set_state(s["collector"])
         a.collector.envs = [envlib.set_state(e, es) for e, es in zip(a.collector.envs, s["envs"])]

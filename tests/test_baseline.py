@@ -7,7 +7,7 @@ import torch as th
 from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from copier_run.learners.pg import monte_carlo_returns, VPG, LinearFeatureBaseline
+from copier_run.learners.pg import EpisodeReturns, VPG, LinearFeatureBaseline
 
 th.set_num_threads(1)
 
@@ -78,45 +78,52 @@ def cartpole_vec(n_envs=2, max_episode_steps=None):
     return DummyVecEnv([lambda: gym.make("CartPole-v1", **kw) for _ in range(n_envs)])
 
 
-def hand_mc(rewards, starts, last_done, gamma):
-    """Returns-to-go and completeness, written out step by step for one env at a time."""
-    T, E = rewards.shape
-    ret, ok = np.zeros((T, E)), np.zeros((T, E), dtype=bool)
-    for e in range(E):
-        ends = [s for s in range(T) if (s == T - 1 and last_done[e]) or (s < T - 1 and starts[s + 1, e])]
-        for s in range(T):
-            end = next((x for x in ends if x >= s), None)
-            stop = end if end is not None else T - 1
-            ret[s, e] = sum(gamma ** (k - s) * rewards[k, e] for k in range(s, stop + 1))
-            ok[s, e] = end is not None
-    return ret, ok
+def discounted(rewards, gamma):
+    out, g = np.zeros(len(rewards)), 0.0
+    for k in range(len(rewards) - 1, -1, -1):
+        g = rewards[k] + gamma * g
+        out[k] = g
+    return out
 
 
-def test_monte_carlo_returns_match_hand_computation_and_mark_unfinished_episodes():
+def test_episode_returns_wait_for_episodes_that_span_rollouts():
+    # One env, episodes of lengths 5 and 7, cut into rollouts of 4 steps: every finished episode's
+    # steps come back once, with returns computed over the whole episode.
+    gamma, lengths = 0.9, [5, 7]
     rng = np.random.default_rng(0)
-    T, E = 12, 3
-    rewards = rng.normal(size=(T, E))
-    starts = np.zeros((T, E), dtype=np.float32)
-    starts[0] = 1
-    starts[4, 0] = starts[9, 0] = 1  # env 0: episodes end at steps 3 and 8; the last runs on
-    starts[6, 1] = 1  # env 1: ends at step 5, then at the very last step (last_done)
-    last_done = np.array([False, True, False])  # env 2: one episode never ends
-    ret, ok = monte_carlo_returns(rewards, starts, last_done, 0.9)
-    want_ret, want_ok = hand_mc(rewards, starts, last_done, 0.9)
-    np.testing.assert_allclose(ret, want_ret, rtol=1e-12)
-    np.testing.assert_array_equal(ok, want_ok)
-    assert ok[:9, 0].all() and not ok[9:, 0].any() and ok[:, 1].all() and not ok[:, 2].any()
+    rewards = rng.normal(size=sum(lengths))
+    starts = np.zeros(sum(lengths), dtype=np.float32)
+    starts[0] = starts[5] = 1
+    obs = np.arange(sum(lengths), dtype=float)[:, None]
+    t = np.concatenate([np.arange(n) for n in lengths])
+    tracker = EpisodeReturns(gamma)
+    got = []
+    for lo in range(0, 12, 4):
+        hi = lo + 4
+        last_done = np.array([hi == 12])
+        sl = slice(lo, hi)
+        out = tracker.add(obs[sl, None], t[sl, None], rewards[sl, None], starts[sl, None], last_done)
+        got.append(out)
+    assert got[0] is None  # nothing finished in steps 0-3
+    o1, t1, r1 = got[1]  # the first episode (steps 0-4) ended in the second rollout
+    np.testing.assert_array_equal(o1[:, 0], np.arange(5))
+    np.testing.assert_array_equal(t1, np.arange(5))
+    np.testing.assert_allclose(r1, discounted(rewards[:5], gamma))
+    o2, t2, r2 = got[2]
+    np.testing.assert_array_equal(o2[:, 0], np.arange(5, 12))
+    np.testing.assert_allclose(r2, discounted(rewards[5:], gamma))
+    assert tracker.pending[0] == ([], [], [])
 
 
-def test_baseline_fit_on_own_bootstrap_is_not_used():
-    # A baseline refitted only on complete Monte-Carlo returns cannot feed its own predictions back:
-    # with no episode ending in a batch it keeps its coefficients.
+def test_baseline_keeps_its_fit_when_no_episode_finished():
+    # Fitted only on finished episodes, the baseline never learns from its own bootstrapped values:
+    # a batch in which no episode ends leaves the coefficients as they were.
     model = VPG("MlpPolicy", cartpole_vec(1), n_steps=8, seed=0)
     model.baseline.coeffs = np.arange(14, dtype=float)
-    obs = np.zeros((8, 4))
     starts = np.zeros((8, 1), dtype=np.float32)
-    model.after_rollout(obs, np.arange(8), np.ones((8, 1)), starts, np.array([False]))
+    model.after_rollout(np.zeros((8, 4)), np.arange(8), np.ones((8, 1)), starts, np.array([False]))
     np.testing.assert_array_equal(model.baseline.coeffs, np.arange(14, dtype=float))
+    assert len(model.episodes.pending[0][0]) == 8  # the steps wait for their episode to end
 
 
 def test_vpg_learn_runs_sb3_loop_and_fits_the_baseline():
@@ -149,13 +156,13 @@ def test_vpg_learn_runs_sb3_loop_and_fits_the_baseline():
 
     obs, t, rewards, starts, last_done, prev = calls[-1]
     np.testing.assert_allclose(obs, buf.observations.reshape(n_envs, n_steps, -1).swapaxes(0, 1).reshape(-1, 4))
-    # the baseline is refitted on the complete Monte-Carlo returns of the last batch
-    mc, ok = hand_mc(rewards, starts, last_done, model.gamma)
-    mask = ok.reshape(-1)
-    assert mask.any() and not mask.all(), "need both finished and unfinished episodes"
-    np.testing.assert_allclose(
-        model.baseline.coeffs, ridge_solution(obs[mask], t[mask], mc.reshape(-1)[mask], 1e-5), rtol=1e-5, atol=1e-6
-    )
+    # the baseline is refitted on the episodes finished in the last batch (whole-episode returns)
+    tracker = EpisodeReturns(model.gamma)
+    for c in calls:
+        n = len(c[1]) // n_envs
+        done = tracker.add(c[0].reshape(n, n_envs, -1), c[1].reshape(n, n_envs), c[2], c[3], c[4])
+    assert done is not None
+    np.testing.assert_allclose(model.baseline.coeffs, ridge_solution(*done, 1e-5), rtol=1e-5, atol=1e-6)
     # the second batch's values are the prediction of the baseline fitted on the first batch
     assert calls[0][5] is None and prev is not None
     np.testing.assert_allclose(step_major(buf.values), ridge_features(obs, t) @ prev, rtol=1e-5, atol=1e-5)

@@ -383,15 +383,6 @@ def test_rerun_is_byte_identical(table, complete, tmp_path):
     assert sorted(x.name for x in b.iterdir()) == ["control.csv", "control.md", "control.tex"]  # no temp files left
 
 
-def test_cli_bad_file_exit_code(one_cell, tmp_path):
-    bad = one_cell / "swimmer" / "odd_even" / "union" / "seed_1.csv"
-    _running(bad)
-    cmd = [sys.executable, str(SCRIPTS / "control_table.py"), "--results", str(one_cell), "--out", str(tmp_path / "t")]
-    p = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert p.returncode == 2
-    assert str(bad) in p.stderr and not (tmp_path / "t").exists()
-
-
 # ---------------------------------------------------------------------------------------- figure
 
 

@@ -373,21 +373,25 @@ def test_to_buffer_pg_advantages_are_discounted_returns_minus_baseline():
         lp = d.log_prob(th.as_tensor(r.actions.reshape(-1))).numpy().reshape(T, E)
     np.testing.assert_allclose(buf.log_probs, lp, atol=1e-5)
     assert lrn.model.num_timesteps == ts0 + T * E
-    # the baseline is refitted (for the next batch) on the un-bootstrapped returns of the steps
-    # whose episode ended inside this rollout
-    mc = np.zeros((T, E))
-    done_after = np.zeros((T, E), dtype=bool)
-    g, ok = np.zeros(E), r.last_done.copy()
-    for s in reversed(range(T)):
-        if s < T - 1:
-            ended = r.episode_starts[s + 1] == 1
-            g, ok = np.where(ended, 0.0, g), ok | ended
-        g = r.rewards[s] + gamma * g
-        mc[s], done_after[s] = g, ok
-    m = done_after.reshape(-1)
-    assert m.any() and not m.all()
-    x = features(inputs(r.full_obs).reshape(-1, 3), r.t.reshape(-1))[m]
-    w_new = np.linalg.solve(x.T @ x + 1e-5 * np.eye(x.shape[1]), x.T @ mc.reshape(-1)[m])
+    # the baseline is refitted (for the next batch) on the un-bootstrapped returns of the episodes
+    # that ended inside this rollout (the rollout starts at fresh resets, so they are whole)
+    rows, targets = [], []
+    for e in range(E):
+        begin = 0
+        for s in range(T):
+            ended = r.last_done[e] if s == T - 1 else r.episode_starts[s + 1, e] == 1
+            if ended:
+                g, ret = 0.0, []
+                for k in range(s, begin - 1, -1):
+                    g = r.rewards[k, e] + gamma * g
+                    ret.append(g)
+                rows += [(k, e) for k in range(begin, s + 1)]
+                targets += ret[::-1]
+                begin = s + 1
+    assert rows and len(rows) < T * E
+    steps_, envs_ = zip(*rows)
+    x = features(inputs(r.full_obs)[list(steps_), list(envs_)], r.t[list(steps_), list(envs_)])
+    w_new = np.linalg.solve(x.T @ x + 1e-5 * np.eye(x.shape[1]), x.T @ np.asarray(targets))
     np.testing.assert_allclose(lrn.model.baseline.coeffs, w_new, rtol=1e-4, atol=1e-5)
 
 

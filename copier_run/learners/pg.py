@@ -55,29 +55,44 @@ class LinearFeatureBaseline:
         return self.features(obs, t) @ self.coeffs
 
 
-def monte_carlo_returns(
-    rewards: np.ndarray, episode_starts: np.ndarray, last_done: np.ndarray, gamma: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Discounted returns-to-go without any bootstrap, and where they are complete.
+class EpisodeReturns:
+    """Discounted returns of finished episodes, for fitting the baseline on Monte-Carlo targets.
 
-    ``rewards`` and ``episode_starts`` are (T, E); a step's return is complete when its episode
-    ended inside the rollout. The baseline is fitted on complete returns only: fitting it on returns
-    that contain its own bootstrapped predictions is a feedback loop that diverges on long episodes
-    (Swimmer's 1000 steps, cut every n_steps, blew up to 1e34 within 60 iterations).
+    Rollouts cut episodes; the steps of an unfinished episode wait here until a later rollout
+    finishes it. The baseline is fitted only on such complete returns: fitting it on returns that
+    contain its own bootstrapped predictions is a feedback loop that diverged on Swimmer (1000-step
+    episodes cut every 256 steps: returns of 1e34 within 60 iterations), while fitting only on the
+    episodes that happen to end inside one rollout leaves it unfitted for the long ones.
     """
-    T, E = rewards.shape
-    ret = np.zeros((T, E))
-    complete = np.zeros((T, E), dtype=bool)
-    g = np.zeros(E)
-    ok = last_done.astype(bool).copy()
-    for s in reversed(range(T)):
-        if s < T - 1:
-            ended = episode_starts[s + 1].astype(bool)  # step s was the last of its episode
-            g = np.where(ended, 0.0, g)
-            ok = np.where(ended, True, ok)
-        g = rewards[s] + gamma * g
-        ret[s], complete[s] = g, ok
-    return ret, complete
+
+    def __init__(self, gamma: float):
+        self.gamma = gamma
+        self.pending: dict[int, tuple[list, list, list]] = {}  # env -> (obs, t, rewards) so far
+
+    def add(self, obs: np.ndarray, t: np.ndarray, rewards: np.ndarray, episode_starts: np.ndarray, last_done: np.ndarray):
+        """Take a rollout, (T, E, ...) arrays; return (obs, t, returns) of the episodes it finished."""
+        T, E = rewards.shape
+        out_obs, out_t, out_ret = [], [], []
+        for e in range(E):
+            po, pt, pr = self.pending.get(e, ([], [], []))
+            for s in range(T):
+                po.append(obs[s, e])
+                pt.append(t[s, e])
+                pr.append(rewards[s, e])
+                ended = bool(last_done[e]) if s == T - 1 else bool(episode_starts[s + 1, e])
+                if ended:
+                    g, ret = 0.0, np.empty(len(pr))
+                    for k in range(len(pr) - 1, -1, -1):
+                        g = pr[k] + self.gamma * g
+                        ret[k] = g
+                    out_obs += po
+                    out_t += pt
+                    out_ret.append(ret)
+                    po, pt, pr = [], [], []
+            self.pending[e] = (po, pt, pr)
+        if not out_ret:
+            return None
+        return np.asarray(out_obs), np.asarray(out_t), np.concatenate(out_ret)
 
 
 class VPG(OnPolicyAlgorithm):
@@ -135,6 +150,7 @@ class VPG(OnPolicyAlgorithm):
         self.normalize_advantage = normalize_advantage
         self.baseline = LinearFeatureBaseline(baseline_reg)
         self._step_in_episode: np.ndarray | None = None
+        self.episodes: EpisodeReturns | None = None  # unfinished episodes awaiting their returns
         if _init_setup_model:
             self._setup_model()
 
@@ -144,19 +160,22 @@ class VPG(OnPolicyAlgorithm):
         return self.baseline.predict(obs, t)
 
     def after_rollout(self, obs: np.ndarray, t: np.ndarray, rewards: np.ndarray, episode_starts: np.ndarray, last_done: np.ndarray) -> None:
-        """Refit the baseline on this batch's complete Monte-Carlo returns, for the next batch.
+        """Refit the baseline on the episodes this batch finished (Monte-Carlo returns), for the next batch.
 
         As garage does, the fit follows the advantage computation. ``obs`` and ``t`` are flat
         (T * E, ...); ``rewards`` (un-bootstrapped) and ``episode_starts`` are (T, E).
         """
-        ret, complete = monte_carlo_returns(rewards, episode_starts, last_done, self.gamma)
-        mask = complete.reshape(-1)
-        if mask.any():
-            self.baseline.fit(obs[mask], t[mask], ret.reshape(-1)[mask])
+        T, E = rewards.shape
+        if self.episodes is None:
+            self.episodes = EpisodeReturns(self.gamma)
+        done = self.episodes.add(obs.reshape(T, E, -1), t.reshape(T, E), rewards, episode_starts, last_done)
+        if done is not None:
+            self.baseline.fit(*done)
 
     def _setup_learn(self, total_timesteps, callback=None, reset_num_timesteps=True, tb_log_name="run", progress_bar=False):
         if reset_num_timesteps or self._last_obs is None:  # SB3 resets the envs: episodes restart
             self._step_in_episode = None
+            self.episodes = None
         return super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
 
     def collect_rollouts(
