@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install run test bench clean
+.PHONY: install run test bench table-control fig-control clean
 
 install: $(STAMP)
 
@@ -22,6 +22,14 @@ test: install
 # Throughput of the runner against the raw simulator and SB3 PPO (writes results/bench/bench.csv).
 bench: install
 	$(PY) scripts/bench.py --steps 200000 --memory
+
+# The control experiment's Appendix table (control.md/.tex/.csv) and Figure 4 (control.png/.pdf)
+# from the runs under results/control (see scripts/control_table.py, scripts/control_figure.py).
+table-control: install
+	$(PY) scripts/control_table.py --results results/control --out results/tables
+
+fig-control: install
+	$(PY) scripts/control_figure.py --results results/control --out results/figures
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -102,7 +102,11 @@ class Collector:
         self.ret[:] = 0
 
     def collect(self, n_steps: int, act: Callable[[np.ndarray, np.random.Generator], np.ndarray]) -> Rollout:
-        """Run ``n_steps`` steps in every env; ``act(full_obs, rng)`` returns the actions."""
+        """Run ``n_steps`` steps in every env; ``act(full_obs, rng)`` returns the actions.
+
+        The per-env inner loop touches only Python lists: numpy scalar indexing there would cost
+        more than the small policy's batched forward pass.
+        """
         e, d = self.obs.shape
         full = np.empty((n_steps, e, d), dtype=np.float64)
         rewards = np.empty((n_steps, e), dtype=np.float64)
@@ -110,35 +114,38 @@ class Collector:
         ts = np.empty((n_steps, e), dtype=np.int64)
         actions = None
         truncs, returns = [], []
-        done = np.zeros(e, dtype=bool)
+        ret, t = self.ret.tolist(), self.t.tolist()
+        done = [False] * e
         for step in range(n_steps):
             full[step] = self.obs
             starts[step] = self.start
-            ts[step] = self.t
+            ts[step] = t
             a = act(self.obs, self.rng)
             if actions is None:
                 actions = np.empty((n_steps, *a.shape), dtype=a.dtype)
             actions[step] = a
             # SB3 stores the raw Gaussian sample and clips only what the env receives.
             env_a = a if self.discrete else np.clip(a, self.low, self.high)
+            obs_rows, r_row = [], []
             for i, env in enumerate(self.envs):
                 o, r, term, trunc, _ = env.step(env_a[i])
-                rewards[step, i] = r
-                self.ret[i] += r
+                r_row.append(r)
+                ret[i] += r
                 if term or trunc:
                     if trunc and not term:
-                        truncs.append((step, i, np.asarray(o, dtype=np.float64), int(self.t[i]) + 1))
-                    returns.append(float(self.ret[i]))
-                    self.ret[i] = 0.0
+                        truncs.append((step, i, np.asarray(o, dtype=np.float64), t[i] + 1))
+                    returns.append(float(ret[i]))
+                    ret[i], t[i], done[i] = 0.0, 0, True
                     o = env.reset()[0]
-                    self.t[i] = 0
-                    done[i] = True
                 else:
-                    self.t[i] += 1
+                    t[i] += 1
                     done[i] = False
-                self.obs[i] = o
-            self.start = done.astype(np.float32)
-        return Rollout(full, actions, rewards, starts, ts, self.obs.copy(), self.t.copy(), done.copy(), truncs, returns)
+                obs_rows.append(o)
+            rewards[step] = r_row
+            self.obs = np.array(obs_rows, dtype=np.float64)
+            self.start = np.array(done, dtype=np.float32)
+        self.ret, self.t = np.array(ret, dtype=np.float64), np.array(t, dtype=np.int64)
+        return Rollout(full, actions, rewards, starts, ts, self.obs.copy(), self.t.copy(), self.start.astype(bool), truncs, returns)
 
     def state(self) -> dict:
         return {"obs": self.obs.copy(), "t": self.t.copy(), "start": self.start.copy(), "ret": self.ret.copy(), "rng": self.rng.bit_generator.state}

@@ -67,7 +67,8 @@ def figure(res: cd.Results):
             if not cell.runs:
                 continue
             c = curve(cell, view)
-            ax.plot(c["x"], c["mean"], color=COLOR[method], linestyle=STYLE[view], linewidth=1.4, label=label)
+            marker = "o" if len(c) == 1 else None  # a lone evaluation would draw nothing
+            ax.plot(c["x"], c["mean"], color=COLOR[method], linestyle=STYLE[view], linewidth=1.4, marker=marker, markersize=4, label=label)
             ax.fill_between(c["x"], c["mean"] - c["std"], c["mean"] + c["std"], color=COLOR[method], alpha=0.15, linewidth=0)
             if len(cell.runs) < n_exp:
                 short.append(f"{label} n={len(cell.runs)}")

@@ -35,8 +35,9 @@ ROWS = [
 ]
 VIEWS = {"copier": ["A", "B"], "single": ["A", "B"], "union": ["A", "B"], "full": ["full"]}
 #: CoPiEr spends the budget on two views, so it runs half the iterations of the baselines
-ITERATIONS = {"copier": 2, "single": 4, "union": 4, "full": 4}
+ITERATIONS = {"copier": 4, "single": 8, "union": 8, "full": 8}
 BATCH = 100
+EVAL_EVERY = 3  # and the last iteration, always
 CSV_COLUMNS = ["row", "env", "mean", "std", "n", "n_expected", "iqm", "ci_low", "ci_high"]
 KL_ROW = "final KL (CoPiEr)"
 
@@ -60,14 +61,14 @@ def final_kl(env: str, view: str, seed: int) -> float:
 
 
 def write_run(root: Path, env: str, method: str, seed: int) -> Path:
-    """One complete run's CSV (with CsvLog, the runner's writer) and JSON; evaluated at even
-    iterations and the last one."""
+    """One complete run's CSV (with CsvLog, the runner's writer) and JSON; evaluated every
+    EVAL_EVERY iterations and at the last one."""
     n = ITERATIONS[method]
     path = root / env / ENVS[env] / method / f"seed_{seed}.csv"
     log = CsvLog(path)
     for it in range(1, n + 1):
         rows = []
-        evaluated = it % 2 == 0 or it == n
+        evaluated = it % EVAL_EVERY == 0 or it == n
         for v in VIEWS[method]:
             final = final_return(env, method, v, seed)
             ret = (final if it == n else final - 20.0 * (n - it)) if evaluated else float("nan")
@@ -275,6 +276,16 @@ def test_seeds_not_asked_for_are_ignored(table, complete, tmp_path):
     assert " of 3)" not in (out / "control.md").read_text(encoding="utf-8")
 
 
+def test_one_seed_has_no_std_or_ci(table, complete, tmp_path):
+    out = tmp_path / "tables"
+    assert table.main(["--results", str(complete), "--out", str(out), "--seeds", "2"]) == 0  # bootstrap needs 2
+    c = cell(read_csv(out), "A (CoPiEr)", "acrobot")
+    assert c["n"] == 1 and c["mean"] == HAND[2] and c["iqm"] == HAND[2]
+    assert math.isnan(c["std"]) and math.isnan(c["ci_low"]) and math.isnan(c["ci_high"])
+    md = (out / "control.md").read_text(encoding="utf-8")
+    assert md_row(md, "A (CoPiEr)")[0] == "−85.00" and md_row(md, "A (CoPiEr)", 1)[0] == "−85.00"
+
+
 def test_missing_cell_shows_dash_and_strict_fails(table, results, tmp_path, capsys):
     shutil.rmtree(results / "hopper" / "odd_even" / "full")
     out = tmp_path / "tables"
@@ -327,7 +338,7 @@ def _running(p: Path):
 
 
 def _fewer_iterations(p: Path):
-    truncate(p, ITERATIONS["union"] - 1)  # the JSON still says complete, 4 iterations
+    truncate(p, ITERATIONS["union"] - 1)  # the JSON still says complete, 8 iterations
 
 
 def _no_json(p: Path):
@@ -339,7 +350,7 @@ BAD = {
     "unparsable": (_unparsable, "'-8O.5' is not a number"),
     "no_rows": (_no_rows, "no rows"),
     "status_running": (_running, "status 'running'"),
-    "fewer_iterations": (_fewer_iterations, "last iteration 3 < the 4 iterations"),
+    "fewer_iterations": (_fewer_iterations, "last iteration 7 < the 8 iterations"),
     "no_json": (_no_json, "no metadata"),
 }
 
@@ -399,7 +410,7 @@ def test_figure_lines_and_x_axis(figure, complete):
             for label, method, view in ROWS:
                 x, y = lines[label].get_data()
                 n = ITERATIONS[method]
-                evaluated = [it for it in range(1, n + 1) if it % 2 == 0 or it == n]
+                evaluated = [it for it in range(1, n + 1) if it % EVAL_EVERY == 0 or it == n]
                 # CoPiEr: both views' samples (total_timesteps); the others: the policy's own
                 per_it = 2 * BATCH if method == "copier" else BATCH
                 assert list(x) == [per_it * it for it in evaluated]
@@ -416,10 +427,11 @@ def test_figure_band_is_one_sample_std(figure, complete):
     res = figure.cd.load(complete, SEEDS)
     c = figure.curve(res.cells[("hopper", "union")], "B")
     finals = [final_return("hopper", "union", "B", s) for s in SEEDS]
-    assert list(c["x"]) == [200, 400]
+    assert list(c["x"]) == [300, 600, 800]  # the evaluated iterations 3, 6 and the last, 8
     assert c["mean"].iloc[-1] == pytest.approx(statistics.mean(finals))
     assert c["std"].iloc[-1] == pytest.approx(statistics.stdev(finals))
-    assert list(c["n"]) == [5, 5]
+    assert c["mean"].iloc[0] == pytest.approx(statistics.mean(finals) - 20.0 * 5)
+    assert list(c["n"]) == [5, 5, 5]
 
 
 def test_figure_writes_png_and_pdf_identically(figure, complete, tmp_path):
