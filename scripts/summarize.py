@@ -14,12 +14,15 @@ from pathlib import Path
 
 import pandas as pd
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/ is not a package
+from control_data import DataError, read_run  # noqa: E402  (checks completeness, names bad files)
+
 
 def final_rows(root: Path) -> pd.DataFrame:
     frames = []
     for csv in sorted(root.glob("*/*/*/seed_*.csv")):
         env, views, method = csv.parts[-4:-1]
-        d = pd.read_csv(csv)
+        d = read_run(csv, method)
         last = d[d["iteration"] == d["iteration"].max()].copy()
         last["folder"], last["env"], last["views"], last["method"] = str(root), env, views, method
         last["seed"] = int(csv.stem.split("_")[1])
@@ -43,8 +46,8 @@ def markdown(s: pd.DataFrame) -> str:
     lines = ["| folder | env | views | method | view | final return (mean ± std) | n | final KL |", "|---|---|---|---|---|---|---|---|"]
     for r in s.itertuples():
         kl = "" if pd.isna(r.kl) else f"{r.kl:.3f}"
-        std = 0.0 if pd.isna(r.return_std) else r.return_std
-        lines.append(f"| {r.folder} | {r.env} | {r.views} | {r.method} | {r.view} | {r.return_mean:.1f} ± {std:.1f} | {r.n} | {kl} |")
+        cell = f"{r.return_mean:.1f}" if pd.isna(r.return_std) else f"{r.return_mean:.1f} ± {r.return_std:.1f}"
+        lines.append(f"| {r.folder} | {r.env} | {r.views} | {r.method} | {r.view} | {cell} | {r.n} | {kl} |")
     return "\n".join(lines)
 
 
@@ -56,7 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     if missing:
         print(f"summarize: error: no such folder: {', '.join(missing)}", file=sys.stderr)
         return 2
-    s = summarize(args.folders)
+    try:
+        s = summarize(args.folders)
+    except DataError as exc:
+        print(f"summarize: error: {exc}", file=sys.stderr)
+        return 2
     if s.empty:
         print("summarize: error: no run CSVs (<env>/<views>/<method>/seed_<n>.csv) found", file=sys.stderr)
         return 2
