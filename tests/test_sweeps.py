@@ -1,0 +1,61 @@
+"""Sweeps: a re-launched multirun skips complete runs and resumes interrupted ones; the submitit
+launcher runs end to end; the experiment=control_table preset composes the paper's grid."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from test_cli import TINY, by_iteration, ok, read_rows, run_base, run_cli, run_killed_at, without_wall
+
+ROOT = Path(__file__).resolve().parent.parent
+ITERS = 4096 // 2 // 256  # TINY: copier's iterations
+
+
+def files(stem: Path) -> dict[str, bytes]:
+    return {s: stem.with_suffix(s).read_bytes() for s in (".csv", ".yaml", ".json")}
+
+
+def test_relaunched_sweep_skips_complete_runs_and_resumes_interrupted_ones(tmp_path):
+    sweep = ["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "seed=0,1", *TINY, "checkpoint_every=2", "quiet=false"]
+    # seed 0 finishes; seed 1 is killed -9 just before its checkpoint at iteration 6
+    ok(run_cli(tmp_path, *TINY, "checkpoint_every=2", "seed=0"))
+    run_killed_at(tmp_path, 6, *TINY, "checkpoint_every=2", "seed=1")
+    res = tmp_path / "res"
+    done, killed = run_base(res, "acrobot", "copier", 0), run_base(res, "acrobot", "copier", 1)
+    before = files(done)
+    assert json.loads(killed.with_suffix(".json").read_text())["status"] == "running"
+    assert max(by_iteration(read_rows(killed.with_suffix(".csv")))) == 6
+
+    r = ok(run_cli(tmp_path, *sweep))  # the same sweep, launched again
+    assert "complete:" in r.output and "already has all" in r.output  # seed 0 is skipped...
+    assert files(done) == before  # ...and left byte for byte as it was
+    rows = read_rows(killed.with_suffix(".csv"))  # seed 1 resumed from its checkpoint at 4
+    assert sorted(by_iteration(rows)) == list(range(1, ITERS + 1))
+    assert len(rows) == 2 * ITERS
+    assert json.loads(killed.with_suffix(".json").read_text())["status"] == "complete"
+    ref = ok(run_cli(tmp_path / "ref", *TINY, "checkpoint_every=2", "seed=1"))
+    assert without_wall(rows) == without_wall(read_rows(run_base(ref.res, "acrobot", "copier", 1).with_suffix(".csv")))
+
+
+def test_submitit_local_multirun_end_to_end(tmp_path):
+    r = ok(run_cli(tmp_path, "-m", "hydra/launcher=submitit_local", "hydra.launcher.timeout_min=10", "seed=0,1", *TINY))
+    assert "Submitit" in r.output
+    for seed in (0, 1):
+        stem = run_base(r.res, "acrobot", "copier", seed)
+        assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
+        assert sorted(by_iteration(read_rows(stem.with_suffix(".csv")))) == list(range(1, ITERS + 1))
+
+
+def test_control_table_preset_composes_the_papers_grid():
+    from hydra import compose, initialize_config_dir
+
+    from copier_run.cli import CONFIGS
+
+    with initialize_config_dir(CONFIGS, version_base="1.3"):
+        cfg = compose("config", overrides=["experiment=control_table"], return_hydra_config=True)
+    params = dict(cfg.hydra.sweeper.params)
+    assert params == {"env": "acrobot,swimmer,hopper", "method": "copier,single,union,full", "seed": "0,1,2,3,4"}
+    assert cfg.hydra.mode.name == "MULTIRUN"
+    assert cfg.hydra.launcher._target_.endswith("JoblibLauncher")
+    assert cfg.total_timesteps == 512000 and cfg.results_dir == "results/control"
