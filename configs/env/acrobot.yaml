@@ -1,4 +1,4 @@
 # Acrobot swing-up, discrete actions. Paper split: A drops coordinate 0, B drops coordinate 1.
 id: Acrobot-v1
 default_views: first_second
-lam: 0.01
+lam: 0.1

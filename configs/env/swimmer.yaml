@@ -1,7 +1,7 @@
 # MuJoCo Swimmer, continuous actions. Paper split: A drops the even indices, B the odd ones.
 id: Swimmer-v5
 default_views: odd_even
-lam: 0.1
+lam: 0.01
 # Swimmer rewards forward progress over the whole 1000-step episode, so a short horizon hides it:
 # rl-baselines3-zoo trains it with gamma = 0.9999. With gamma = 0.99 our VPG stayed near 20-30
 # (the paper reports ~100-109). Rollouts of 1024 steps in 2 envs (the same 2048-step batch) hold
