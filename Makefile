@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install run test bench table-control fig-control clean
+.PHONY: install run test bench table-control fig-control reproduce-control clean
 
 install: $(STAMP)
 
@@ -30,6 +30,12 @@ table-control: install
 
 fig-control: install
 	$(PY) scripts/control_figure.py --results results/control --out results/figures
+
+# The paper's control experiment: the sweep (skips complete runs, resumes killed ones), then the
+# table and the figure from its per-seed CSVs.
+reproduce-control: install
+	$(VENV)/bin/copier-run experiment=control_table
+	$(MAKE) table-control fig-control
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -123,6 +123,18 @@ def memory_check(results_dir: str) -> dict:
     return {"rss_50k_mb": round(small, 1), "rss_512k_mb": round(large, 1), "ratio": round(large / small, 3)}
 
 
+def markdown(path: Path) -> str:
+    """The README's performance table, with each mode's rate relative to raw on the same env."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    raw = {r["env"]: float(r["steps_per_s"]) for r in rows if r["mode"] == "raw"}
+    lines = ["| env | mode | steps | seconds | steps/s | / raw | peak RSS (MB) | eval steps |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ratio = f"{float(r['steps_per_s']) / raw[r['env']]:.2f}" if r["env"] in raw else ""
+        lines.append(f"| {r['env']} | {r['mode']} | {r['steps']} | {r['seconds']} | {r['steps_per_s']} | {ratio} | {r['peak_rss_mb']} | {r['eval_steps']} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=200_000, help="training env steps per mode")
@@ -130,7 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--modes", nargs="+", default=["raw", "sb3_ppo", "single", "copier"])
     ap.add_argument("--out", type=Path, default=Path("results/bench/bench.csv"))
     ap.add_argument("--memory", action="store_true", help="also compare peak RSS of 50k and 512k Hopper runs")
+    ap.add_argument("--table", type=Path, help="print a bench CSV as a markdown table (nothing is run)")
     args = ap.parse_args(argv)
+    if args.table:
+        print(markdown(args.table))
+        return 0
     if args.steps < 4096:
         print(f"bench: error: --steps={args.steps}: need at least 4096 (two 2048-step batches)", file=sys.stderr)
         return 2

@@ -39,3 +39,16 @@ def test_bench_rejects_too_few_steps(tmp_path, capsys):
     assert bench.main(["--steps", "100", "--out", str(out)]) == 2
     assert "--steps=100" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_markdown_table_gives_each_rate_relative_to_raw(tmp_path):
+    bench = load_bench()
+    csv_path = tmp_path / "bench.csv"
+    csv_path.write_text(
+        "env,mode,steps,seconds,steps_per_s,peak_rss_mb,eval_steps\n"
+        "hopper,raw,100,1.0,100.0,10.0,0\nhopper,copier,100,2.0,50.0,12.0,7\n"
+    )
+    lines = bench.markdown(csv_path).splitlines()
+    assert len(lines) == 4
+    assert "| hopper | raw | 100 | 1.0 | 100.0 | 1.00 |" in lines[2]
+    assert "| hopper | copier | 100 | 2.0 | 50.0 | 0.50 | 12.0 | 7 |" == lines[3]
