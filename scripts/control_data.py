@@ -19,6 +19,7 @@ A seed whose CSV does not exist is *missing* (reported, not an error unless ``--
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
@@ -52,6 +53,16 @@ DEFAULT_SEEDS = [0, 1, 2, 3, 4]
 INT_COLUMNS = ["iteration", "timesteps", "total_timesteps"]
 TEXT_COLUMNS = ["view", "teacher"]
 FLOAT_COLUMNS = [c for c in COLUMNS if c not in INT_COLUMNS + TEXT_COLUMNS]
+
+
+def parse_args(argv: list[str] | None, prog: str, description: str, out: str, outputs: str) -> argparse.Namespace:
+    """The command line both scripts share: where the runs are, where ``outputs`` go, the seeds."""
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    ap.add_argument("--results", type=Path, default=Path("results/control"), help="the control runs (default results/control)")
+    ap.add_argument("--out", type=Path, default=Path(out), help=f"where {outputs} go (default {out})")
+    ap.add_argument("--seeds", type=int, nargs="+", default=DEFAULT_SEEDS, help="seeds expected per cell (default 0 1 2 3 4)")
+    ap.add_argument("--strict", action="store_true", help="missing cells or seeds are errors (exit 2)")
+    return ap.parse_args(argv)
 
 
 class DataError(Exception):

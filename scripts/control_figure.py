@@ -17,7 +17,6 @@ bytes.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -101,12 +100,7 @@ def save(fig, path: Path, fmt: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    ap.add_argument("--results", type=Path, default=Path("results/control"), help="the control runs (default results/control)")
-    ap.add_argument("--out", type=Path, default=Path("results/figures"), help="where control.png/.pdf go (default results/figures)")
-    ap.add_argument("--seeds", type=int, nargs="+", default=cd.DEFAULT_SEEDS, help="seeds expected per cell (default 0 1 2 3 4)")
-    ap.add_argument("--strict", action="store_true", help="missing cells or seeds are errors (exit 2)")
-    args = ap.parse_args(argv)
+    args = cd.parse_args(argv, PROG, __doc__.splitlines()[0], "results/figures", "control.png/.pdf")
     res = cd.load(args.results, sorted(set(args.seeds)))
     code = cd.report(PROG, res, args.strict, sys.stderr)
     if code:

@@ -27,7 +27,6 @@ runs give byte-identical files.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import math
@@ -230,12 +229,7 @@ def write(path: Path, text: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    ap.add_argument("--results", type=Path, default=Path("results/control"), help="the control runs (default results/control)")
-    ap.add_argument("--out", type=Path, default=Path("results/tables"), help="where control.md/.tex/.csv go (default results/tables)")
-    ap.add_argument("--seeds", type=int, nargs="+", default=cd.DEFAULT_SEEDS, help="seeds expected per cell (default 0 1 2 3 4)")
-    ap.add_argument("--strict", action="store_true", help="missing cells or seeds are errors (exit 2)")
-    args = ap.parse_args(argv)
+    args = cd.parse_args(argv, PROG, __doc__.splitlines()[0], "results/tables", "control.md/.tex/.csv")
     seeds = sorted(set(args.seeds))
     res = cd.load(args.results, seeds)
     code = cd.report(PROG, res, args.strict, sys.stderr)
