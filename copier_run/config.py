@@ -3,7 +3,7 @@
 Hydra merges every YAML file and command-line override into these dataclasses, so a misspelt key
 or a value of the wrong type is rejected while composing, before anything runs or is written.
 Checks that need more than a type (index ranges, positivity, a registered env id) live in
-:func:`copier_run.validate.validate`.
+:func:`copier_run.plan.make_plan`.
 """
 
 from __future__ import annotations

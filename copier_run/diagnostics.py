@@ -4,7 +4,8 @@
   paper reports about 2 on Hopper, 0.23 on Swimmer and 0.008 on Acrobot at the end of training.
 - Theorem 2 (discrete, shared actions): from the agreement counts N(a^A = i, a^B = i) of the two
   policies' deterministic actions on A's states mapped to B, an upper bound on A's error against the
-  optimal policy, holding with probability 1 - sigma, valid only where every zeta_i > 0.
+  optimal policy, holding with probability 1 - sigma, valid only where every zeta_i > 0 and
+  every b_i <= 1 (NaN otherwise).
 """
 
 from __future__ import annotations
@@ -44,7 +45,11 @@ def agreement_counts(a: np.ndarray, b: np.ndarray, k: int) -> tuple[np.ndarray, 
 
 
 def theorem2_bound(n_b: np.ndarray, n_both: np.ndarray, k: int, bits_a: float, bits_b: float, sigma: float) -> float:
-    """max_j b_j of Theorem 2, or NaN where some zeta_i <= 0 (the bound then says nothing)."""
+    """max_j b_j of Theorem 2, or NaN where it is vacuous.
+
+    The theorem (via Dasgupta et al.'s Corollary 5) holds only when every zeta_i > 0 and every
+    b_i <= 1; outside that it says nothing, and NaN says so rather than a number above 1.
+    """
     b_vals = []
     for i in range(k):
         if n_b[i] == 0:
@@ -56,4 +61,5 @@ def theorem2_bound(n_b: np.ndarray, n_both: np.ndarray, k: int, bits_a: float, b
         if zeta <= 0:
             return float("nan")
         b_vals.append((p_diff + eps) / zeta)
-    return float(max(b_vals))
+    bound = max(b_vals)
+    return float(bound) if bound <= 1 else float("nan")

@@ -2,7 +2,7 @@
 
 - ``interactive`` (Algorithms 4-5, shared action space): the states each policy visited are mapped
   to every other view; the partners' action distributions there are the targets (KL), or their most
-  likely actions (BC). Every direction, every iteration.
+  likely actions (BC, every partner's). Every direction, every iteration.
 - ``trajectory`` (Algorithm 2, general case): the view whose sampled return is highest this round
   hands its mapped trajectories, with its actions, to every other view as demonstrations (BC).
 - ``none``: no targets.
@@ -48,10 +48,9 @@ def interactive(sides: list[Side], loss: str) -> dict[str, Targets]:
         obs = _own_obs(me)
         if loss == "kl":
             out[me.name] = Targets(obs, partners=labels)
-        else:  # bc: imitate the partner's most likely action (the first partner for k > 2)
-            lab = labels[0]
-            act = lab[0].argmax(-1) if len(lab) == 1 else lab[0]
-            out[me.name] = Targets(obs, actions=act)
+        else:  # bc: imitate every partner's most likely action (each state once per partner)
+            acts = [lab[0].argmax(-1) if len(lab) == 1 else lab[0] for lab in labels]
+            out[me.name] = Targets(th.cat([obs] * len(acts)), actions=th.cat(acts))
     return out
 
 

@@ -219,7 +219,6 @@ def iteration(plan: Plan, agents: list[Agent], it: int, timing: dict) -> tuple[l
     targets, teacher = exchange.exchange(plan.exchange, sides, cfg.exchange.loss.value)
     for a in agents:
         a.learner.aux.set(targets.get(a.name), lam)
-    diag = view_diagnostics(plan, sides)
     timing["exchange"] += time.perf_counter() - tick
 
     tick = time.perf_counter()
@@ -231,6 +230,12 @@ def iteration(plan: Plan, agents: list[Agent], it: int, timing: dict) -> tuple[l
     aux = sum(a.learner.aux.seconds for a in agents) - aux0
     timing["aux_loss"] = timing.get("aux_loss", 0.0) + aux
     timing["update"] += time.perf_counter() - tick - aux
+
+    # Diagnostics describe the policies after this iteration's update (as return_mean does), on the
+    # states they visited in this iteration, so the last row's KL is the final policies' KL.
+    tick = time.perf_counter()
+    diag = view_diagnostics(plan, sides)
+    timing["exchange"] += time.perf_counter() - tick
 
     tick = time.perf_counter()
     evaluated = it % cfg.eval_every == 0 or it == plan.iterations

@@ -181,16 +181,24 @@ def test_interactive_ignores_returns():
     assert set(targets) == {"A", "B"}
 
 
-def test_interactive_bc_imitates_the_partners_most_likely_action():
+def test_interactive_bc_imitates_every_partners_most_likely_action():
+    # k = 3: each view's targets are its own states once per partner, labelled by that partner
     sides = sides_for(([1.0], [2.0], [3.0]), split="thirds")
     targets = interactive(sides, "bc")
     for me in sides:
         full = me.rollout.full_obs.reshape(-1, D)
-        first = [p for p in sides if p is not me][0]
-        with th.no_grad():
-            logits = dist_params(first.learner.policy, th.as_tensor(first.inputs(full), dtype=th.float32))[0]
-        th.testing.assert_close(targets[me.name].actions, logits.argmax(-1))
-        assert targets[me.name].partners is None
+        n = len(full)
+        partners = [p for p in sides if p is not me]
+        tg = targets[me.name]
+        assert len(tg) == 2 * n and tg.partners is None
+        own = th.as_tensor(me.inputs(full), dtype=th.float32)
+        for j, p in enumerate(partners):
+            with th.no_grad():
+                logits = dist_params(p.learner.policy, th.as_tensor(p.inputs(full), dtype=th.float32))[0]
+            th.testing.assert_close(tg.actions[j * n:(j + 1) * n], logits.argmax(-1))
+            th.testing.assert_close(tg.obs[j * n:(j + 1) * n], own)
+        # the two partners disagree somewhere, so the second half is not a copy of the first
+        assert not th.equal(tg.actions[:n], tg.actions[n:])
 
 
 def test_interactive_bc_box_uses_partner_mean():
