@@ -11,6 +11,7 @@ defaults:
   - _self_
   - experiment: null    # presets that compose the groups: experiment=control_table
   - override hydra/job_logging: none
+  - override hydra/help: copier   # copier-run --help (configs/hydra/help/copier.yaml)
 
 method: copier
 seed: 0

@@ -26,6 +26,11 @@ def latest(root: Path) -> Path | None:
     return done[-1] if done else None
 
 
+def iteration_of(path: Path | None) -> int:
+    """The iteration a checkpoint folder ``iter_<n>`` was taken at (0 for no checkpoint)."""
+    return int(path.name.split("_")[1]) if path is not None else 0
+
+
 def _model_state(model) -> dict:
     extra = {"num_timesteps": model.num_timesteps, "_n_updates": model._n_updates}
     if hasattr(model, "baseline"):

@@ -6,10 +6,11 @@ import sys
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from copier_run.config import register
-from copier_run.errors import ConfigError
+from copier_run.errors import RunError
+from copier_run.interrupt import Interrupted
 
 register()
 #: the configs/ folder at the repository root (installed editable by `make install`)
@@ -19,13 +20,29 @@ CONFIGS = str(Path(__file__).resolve().parent.parent / "configs")
 @hydra.main(version_base="1.3", config_path=CONFIGS, config_name="config")
 def main(cfg: DictConfig) -> str:
     # Imported here so that `copier-run --help` and config errors do not pay for torch and SB3.
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
     from copier_run.plan import make_plan
     from copier_run.runner import run
 
+    hc = HydraConfig.get()
+    multirun = hc.mode == RunMode.MULTIRUN
     try:
-        return run(make_plan(cfg))
-    except ConfigError as exc:
+        return run(make_plan(cfg, list(hc.overrides.task)), multirun=multirun)
+    except RunError as exc:
+        if multirun:  # one job's problem: say it, and let the sweep's other jobs run
+            print(f"copier-run: error: {exc}", file=sys.stderr, flush=True)
+            return "error"
         fail(str(exc))
+    except Interrupted as exc:
+        if exc.resume_from:
+            then = f"resume from the checkpoint at iteration {exc.resume_from}"
+        else:
+            then = "start it again (no checkpoint yet)"
+        print(f"copier-run: interrupted ({exc.name}) at iteration {exc.iteration}; rerun the same command to {then}",
+              file=sys.stderr, flush=True)
+        sys.exit(exc.exit_code)
 
 
 def fail(message: str) -> None:
@@ -33,36 +50,13 @@ def fail(message: str) -> None:
     sys.exit(2)
 
 
-def composition_error(overrides: list[str]) -> str | None:
-    """Compose the config as Hydra will; a composition error as one line (None if it composes).
-
-    Hydra reports these itself, over several lines; for a single run we say it in one line first.
-    """
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import MissingConfigException
-
-    try:
-        with initialize_config_dir(CONFIGS, version_base="1.3"):
-            OmegaConf.to_container(compose("config", overrides=overrides), resolve=True)
-    except MissingConfigException as exc:
-        group, _, option = (exc.missing_cfg_file or "").partition("/")
-        choices = ", ".join(o for o in (exc.options or []) if not o.endswith("_schema"))
-        return f"{group}={option}: no such option in configs/{group}/ (choose one of {choices})"
-    except Exception as exc:  # Hydra and OmegaConf errors: the first line of each says what and where
-        first = str(exc).strip().splitlines()[0]
-        cause = exc.__cause__ or exc.__context__
-        why = str(cause).strip().splitlines()[0] if cause and str(cause).strip() else ""
-        return f"{first.rstrip('.')}: {why}" if why and why != first else first
-    return None
-
-
 def entry() -> None:
-    """Console script. Single runs are composed once up front so a bad override is one line."""
-    args = sys.argv[1:]
-    if not any(a.startswith("-") for a in args):  # not a multirun, --cfg, --help, ...
-        problem = composition_error(args)
-        if problem:
-            fail(problem)
+    """Console script: every job the command line asks for is checked first (one line, exit 2)."""
+    from copier_run.precheck import check_command_line
+
+    problem = check_command_line(CONFIGS, sys.argv[1:])
+    if problem:
+        fail(problem)
     main()
 
 

@@ -8,12 +8,12 @@ Checks that need more than a type (index ranges, positivity, a registered env id
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, make_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, make_dataclass
 from enum import Enum
-from typing import Any, Optional
+from typing import Any, Optional, Union, get_args, get_origin, get_type_hints
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 
 class Method(str, Enum):
@@ -148,6 +148,48 @@ class RunConfig:
 
 #: keys that change how a run is reported or stored, not what it computes
 RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_threads")
+
+
+def _schema_fields(schema: type) -> dict[str, Any]:
+    """Field name -> type of a schema dataclass, Optional[...] unwrapped."""
+    hints = get_type_hints(schema, globalns=globals())
+    out = {}
+    for f in fields(schema):
+        t = hints[f.name]
+        args = [a for a in get_args(t) if a is not type(None)]
+        out[f.name] = args[0] if get_origin(t) is Union and len(args) == 1 else t
+    return out
+
+
+def unknown_keys(cfg: Any, schema: type = None, prefix: str = "") -> list[str]:
+    """Dotted keys of a composed config that the schema does not have (``+foo=1`` adds them).
+
+    Free-form mappings (``env.kwargs``) may hold any key; the ``hydra`` node is Hydra's own.
+    """
+    schema = schema or RunConfig
+    known = _schema_fields(schema)
+    out = []
+    for key in cfg.keys() if hasattr(cfg, "keys") else []:
+        name = f"{prefix}{key}"
+        if key not in known:
+            out.append(name)
+            continue
+        value = cfg[key] if not OmegaConf.is_missing(cfg, key) else None
+        if is_dataclass(known[key]) and value is not None:
+            out += unknown_keys(value, known[key], name + ".")
+    return out
+
+
+def bool_keys(schema: type = None, prefix: str = "") -> set[str]:
+    """Dotted keys of every boolean in the schema (``overwrite``, ``learner.ortho_init``, ...)."""
+    schema = schema or RunConfig
+    out = set()
+    for name, t in _schema_fields(schema).items():
+        if t is bool:
+            out.add(prefix + name)
+        elif is_dataclass(t):
+            out |= bool_keys(t, f"{prefix}{name}.")
+    return out
 
 
 def register() -> None:

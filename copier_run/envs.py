@@ -22,9 +22,17 @@ def check_env_id(env_id: str, kwargs: dict[str, Any]) -> gym.Env:
     try:
         env = gym.make(env_id, **kwargs)
     except gym.error.Error as exc:  # unregistered id, missing dependency, bad version
-        raise ConfigError("env.id", env_id, f"gymnasium cannot make it ({type(exc).__name__}: {exc})") from None
-    except TypeError as exc:
-        raise ConfigError("env.kwargs", dict(kwargs), str(exc)) from None
+        raise ConfigError("env.id", env_id, f"gymnasium cannot make it ({type(exc).__name__}: {_line(exc)})") from None
+    except Exception as exc:  # with a valid id, what fails is a keyword (TypeError, ValueError, ...)
+        key = "env.kwargs" if kwargs else "env.id"
+        raise ConfigError(key, dict(kwargs) if kwargs else env_id, f"gymnasium cannot make it ({type(exc).__name__}: {_line(exc)})") from None
+    try:  # some keywords only fail once the env runs
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+    except Exception as exc:
+        env.close()
+        key = "env.kwargs" if kwargs else "env.id"
+        raise ConfigError(key, dict(kwargs) if kwargs else env_id, f"the env fails to run ({type(exc).__name__}: {_line(exc)})") from None
     space = env.observation_space
     if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
         env.close()
@@ -33,6 +41,11 @@ def check_env_id(env_id: str, kwargs: dict[str, Any]) -> gym.Env:
         env.close()
         raise ConfigError("env.id", env_id, f"unsupported action space {env.action_space}")
     return env
+
+
+def _line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def make_envs(env_id: str, kwargs: dict[str, Any], n: int, seed: int) -> list[gym.Env]:

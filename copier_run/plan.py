@@ -7,7 +7,9 @@ each problem is a :class:`ConfigError` naming the key and the value.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import gymnasium as gym
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -16,7 +18,8 @@ from copier_run import learners
 from copier_run.envs import check_env_id
 from copier_run.errors import ConfigError
 from copier_run.records import RunPaths
-from copier_run.views import View, make_views
+from copier_run.config import unknown_keys
+from copier_run.views import SPLITS, View, make_views
 
 #: results folder names of the paper's environments; any other id is used as it is
 ENV_NAMES = {"Acrobot-v1": "acrobot", "Swimmer-v5": "swimmer", "Hopper-v5": "hopper"}
@@ -69,21 +72,72 @@ def check_shared_actions(mode: str, spaces: dict[str, gym.Space]) -> None:
             )
 
 
-def make_plan(cfg: DictConfig) -> Plan:
+#: the sane range of every integer key: beyond it a value is a typo, or overflows on the way
+INT_RANGES = {
+    "seed": (0, 2**31 - 1),
+    "total_timesteps": (1, 10**12),
+    "eval_episodes": (1, 100_000),
+    "eval_every": (1, 10**6),
+    "checkpoint_every": (1, 10**6),
+    "torch_threads": (1, 1024),
+}
+
+
+def check_range(key: str, value, lo, hi) -> None:
+    if not lo <= value <= hi:
+        raise ConfigError(key, value, f"must lie in [{lo}, {hi}]")
+
+
+def check_finite(key: str, value, lo: float | None = None, hi: float | None = None, open_lo: bool = False) -> None:
+    """A finite float, optionally in [lo, hi] (or (lo, hi] with ``open_lo``)."""
+    if not math.isfinite(value):
+        raise ConfigError(key, value, "must be a finite number")
+    if lo is not None and (value < lo or (open_lo and value == lo)):
+        raise ConfigError(key, value, f"must be {'>' if open_lo else '>='} {lo}")
+    if hi is not None and value > hi:
+        raise ConfigError(key, value, f"must be <= {hi}")
+
+
+def check_results_dir(results_dir: str) -> None:
+    """The results folder must be a folder we can create and write, found before anything is written."""
+    if not str(results_dir).strip():
+        raise ConfigError("results_dir", repr(results_dir), "is empty: name a folder, e.g. results_dir=results/runs")
+    path = Path(results_dir).absolute()
+    for parent in (path, *path.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError("results_dir", results_dir, f"{parent} exists and is not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ConfigError("results_dir", results_dir, f"{parent} is not writable")
+            break
+
+
+def explicit_learner_keys(overrides: list[str]) -> set[str]:
+    """``learner.gamma``-style keys set on the command line (they win over ``env.learner``)."""
+    out = set()
+    for o in overrides:
+        key = o.split("=", 1)[0].lstrip("+~")
+        group, _, name = key.partition(".")
+        if group in ("learner", "learner_a", "learner_b") and name:
+            out.add(f"{group}.{name.split('.')[0]}")
+    return out
+
+
+def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
+    """Check ``cfg`` and plan its run; ``overrides`` are the command line's (for precedence)."""
     method = cfg.method.value
-    if cfg.total_timesteps <= 0:
-        raise ConfigError("total_timesteps", cfg.total_timesteps, "must be positive")
-    if cfg.seed < 0:
-        raise ConfigError("seed", cfg.seed, "must be a non-negative integer")
-    for key in ("lam", "lam_final"):
-        v = cfg[key]
-        if not math.isfinite(v) or v < 0:
-            raise ConfigError(key, v, "must be a finite number >= 0")
-    for key in ("eval_episodes", "eval_every", "checkpoint_every", "torch_threads"):
-        if cfg[key] < 1:
-            raise ConfigError(key, cfg[key], "must be at least 1")
+    unknown = unknown_keys(cfg)
+    if unknown:
+        raise ConfigError(unknown[0], OmegaConf.select(cfg, unknown[0]), "no such key in the config (with or without +)")
+    for key, (lo, hi) in INT_RANGES.items():
+        check_range(key, cfg[key], lo, hi)
+    for key in ("lam", "lam_final", "env.lam"):
+        check_finite(key, OmegaConf.select(cfg, key), lo=0.0)
     if not 0 < cfg.diagnostics.sigma < 1:
         raise ConfigError("diagnostics.sigma", cfg.diagnostics.sigma, "must lie in (0, 1)")
+    if cfg.diagnostics.policy_bits is not None:
+        check_finite("diagnostics.policy_bits", cfg.diagnostics.policy_bits, lo=0.0, open_lo=True)
+    check_results_dir(cfg.results_dir)
 
     if OmegaConf.is_missing(cfg.env, "id"):
         raise ConfigError("env.id", "???", "is required: name a gymnasium id, e.g. env=gym env.id=Pendulum-v1")
@@ -92,14 +146,21 @@ def make_plan(cfg: DictConfig) -> Plan:
     env.close()
     n = obs_space.shape[0]
     split = cfg.env.default_views if cfg.views.split == "default" else cfg.views.split
+    if cfg.views.split == "default" and split not in SPLITS:
+        raise ConfigError("env.default_views", split, f"unknown split; choose one of {', '.join(SPLITS)}")
     custom = {k: (list(cfg.views[k]) if cfg.views[k] is not None else None) for k in ("a", "b", "c", "d")}
     views_name, views = make_views(split, custom, n)
 
+    # Precedence: learner group < env.learner (the env's needs) < a learner key on the command line.
     env_learner = {k: v for k, v in OmegaConf.to_container(cfg.env.learner).items() if v is not None}
+    for k, v in env_learner.items():
+        learners.check_value(f"env.learner.{k}", k, v)
+    explicit = explicit_learner_keys(list(overrides))
     for key in ("learner", "learner_a", "learner_b"):
         if cfg.get(key) is not None:
-            with open_dict(cfg):  # the env's own learner settings win over the learner group's
-                cfg[key] = OmegaConf.merge(cfg[key], env_learner)
+            wins = {k: v for k, v in env_learner.items() if f"{key}.{k}" not in explicit}
+            with open_dict(cfg):
+                cfg[key] = OmegaConf.merge(cfg[key], wins)
             learners.check(cfg[key], key)
 
     k = len(views)

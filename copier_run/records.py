@@ -47,11 +47,12 @@ class RunPaths:
     config: Path
     meta: Path
     ckpt: Path
+    lock: Path
 
     @classmethod
     def at(cls, results_dir: str, env: str, views: str, method: str, seed: int) -> "RunPaths":
         base = Path(results_dir) / env / views / method / f"seed_{seed}"
-        return cls(base.with_suffix(".csv"), base.with_suffix(".yaml"), base.with_suffix(".json"), base.with_suffix(".ckpt"))
+        return cls(*(base.with_suffix(s) for s in (".csv", ".yaml", ".json", ".ckpt", ".lock")))
 
 
 def _fmt(v) -> str:
@@ -90,13 +91,82 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def truncate(path: Path, last_iteration: int) -> None:
-    """Keep only rows of iterations <= last_iteration (resuming from that checkpoint)."""
-    rows = [r for r in read_rows(path) if int(r["iteration"]) <= last_iteration]
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    _atomic_write(path, buf.getvalue())
+    """Keep the rows of iterations <= last_iteration (resuming from that checkpoint).
+
+    Rows are kept up to the first one that is not whole or belongs to a later iteration, so a
+    damaged tail (checked by :func:`check_csv` to lie after ``last_iteration``) is dropped whole.
+    """
+    lines = path.read_text(encoding="utf-8", errors="replace").split("\n")
+    kept = [",".join(COLUMNS)]
+    for line in lines[1:-1]:  # lines[-1] is '' or an unterminated last line: never kept
+        fields = next(csv.reader([line])) if line else []
+        try:
+            ok = len(fields) == len(COLUMNS) and int(fields[0]) <= last_iteration
+        except ValueError:
+            ok = False
+        if not ok:
+            break
+        kept.append(line)
+    _atomic_write(path, "\n".join(kept) + "\n")
+
+
+#: columns that must parse as numbers in every whole row (``teacher`` and ``view`` are text)
+NUMERIC = [c for c in COLUMNS if c not in ("view", "teacher")]
+
+
+@dataclass(frozen=True)
+class CsvCheck:
+    """How much of a run CSV can be trusted.
+
+    ``good``: iterations 1..good are on disk whole, each with exactly one row per view, in order;
+    ``problem``: the first thing wrong after them (None if the file is exactly those rows).
+    """
+
+    good: int
+    problem: str | None
+
+
+def check_csv(path: Path, views: list[str]) -> CsvCheck:
+    """Check a run CSV against the schema: the header, then (iteration, view) rows 1..last once each.
+
+    A row is whole when it has every column and its numeric columns parse; anything else (a
+    half-written last line, missing, duplicated or out-of-order rows) ends the trusted prefix.
+    """
+    if not path.exists():
+        return CsvCheck(0, "the file is missing")
+    text = path.read_text(encoding="utf-8", errors="replace")
+    lines = text.split("\n")
+    if lines[0].split(",") != COLUMNS:
+        return CsvCheck(0, "its header is not the run CSV header")
+    body, tail = lines[1:-1], lines[-1]  # tail: text after the last newline ('' if none)
+    expected = [(it, v) for it in range(1, len(body) + 2) for v in views]
+    good = 0
+    for n, line in enumerate(body):
+        fields = next(csv.reader([line])) if line else []
+        it, view = expected[n]
+        where = f"line {n + 2}"
+        if len(fields) != len(COLUMNS):
+            return CsvCheck(good, f"{where} has {len(fields)} of {len(COLUMNS)} columns")
+        row = dict(zip(COLUMNS, fields))
+        try:
+            for c in NUMERIC:
+                float(row[c])
+            got = (int(row["iteration"]), row["view"])
+        except ValueError:
+            return CsvCheck(good, f"{where} has a value that is not a number")
+        if got != (it, view):
+            seen = set(expected[:n])
+            kind = "a duplicate row" if got in seen else "a row out of order (rows are missing before it)"
+            return CsvCheck(good, f"{where} is {kind}: iteration {got[0]} view {got[1]}, expected iteration {it} view {view}")
+        if view == views[-1]:
+            good = it
+    if tail:
+        return CsvCheck(good, "its last line is half-written")
+    if len(body) % len(views):
+        it = good + 1
+        missing = views[len(body) % len(views):]
+        return CsvCheck(good, f"iteration {it} has no row for view {', '.join(missing)}")
+    return CsvCheck(good, None)
 
 
 def last_iteration(path: Path) -> int:

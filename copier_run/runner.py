@@ -21,10 +21,12 @@ from omegaconf import OmegaConf
 
 from copier_run import checkpoint, diagnostics, exchange, learners
 from copier_run.envs import make_envs
-from copier_run.errors import ConfigError
+from copier_run.errors import ConfigError, RunError
+from copier_run.interrupt import Interrupted, Signals
 from copier_run.plan import Plan, PolicySpec
 from copier_run.config import RUNTIME_KEYS
-from copier_run.records import CsvLog, diff_configs, last_iteration, metadata_dict, truncate, write_json, write_text
+from copier_run.records import CsvCheck, CsvLog, check_csv, diff_configs, metadata_dict, truncate, write_json, write_text
+from copier_run.runlock import RunLock, RunLocked
 from copier_run.rollout import Collector, NumpyActor, evaluate, to_buffer
 from copier_run.views import MaskInput, UnionInput, View, ViewInput
 
@@ -111,87 +113,182 @@ def lam_at(cfg, it: int, n: int) -> float:
     return cfg.lam
 
 
-def prepare(plan: Plan) -> str:
-    """Decide what to do with what is already on disk: 'fresh', 'resume' or 'complete'.
+@dataclass
+class Decision:
+    """What to do with what is on disk: start ``fresh``, ``resume`` from ``ckpt``, or skip a
+    ``complete`` run; ``keep`` rows of iterations up to it survive; ``note`` says what is repaired."""
 
-    Raises ConfigError if the folder holds a run of another config (naming the differing keys).
+    kind: str
+    ckpt: object = None
+    keep: int = 0
+    note: str | None = None
+    wipe: bool = False  # overwrite=true: delete the old run first
+
+
+def row_labels(plan: Plan) -> list[str]:
+    """The view column of one iteration's rows, in the order the runner writes them."""
+    return [label for spec in plan.policies for label in spec.eval_views]
+
+
+def inspect(plan: Plan) -> Decision:
+    """Decide from the files alone (reads only) what the run must do; refuses what it cannot trust.
+
+    Raises ConfigError if the folder holds a run of another config (naming the differing keys),
+    RunError if the CSV is damaged where its checkpoint cannot recompute it.
     """
+    p, cfg = plan.paths, plan.cfg
+    if cfg.overwrite:
+        return Decision("fresh", wipe=True)
+    if not p.config.exists():
+        if p.csv.exists():
+            raise ConfigError("results_dir", cfg.results_dir, f"{p.csv} exists without its config {p.config.name}; use overwrite=true")
+        return Decision("fresh")
+    old = OmegaConf.to_container(OmegaConf.load(p.config))
+    diffs = diff_configs(comparable(old), comparable(config_dict(cfg)))
+    if diffs:
+        raise ConfigError(
+            "results_dir", cfg.results_dir,
+            f"{p.csv} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir",
+        )
+    # Complete only when the metadata says so (written after the final rows and checkpoint) and
+    # the CSV holds exactly every row: anything else resumes, or is refused.
+    status = json.loads(p.meta.read_text()).get("status") if p.meta.exists() else None
+    check = check_csv(p.csv, row_labels(plan)) if p.csv.exists() else CsvCheck(0, None)
+    good, problem = check.good, check.problem
+    if good > plan.iterations:
+        good, problem = plan.iterations, f"it has rows beyond the last iteration {plan.iterations}"
+    if status == "complete" and good == plan.iterations and problem is None:
+        return Decision("complete")
+    ckpt = checkpoint.latest(p.ckpt)
+    at = checkpoint.iteration_of(ckpt)
+    if good < at:  # rows the checkpoint cannot give back
+        raise RunError(
+            f"{p.csv}: {problem or 'rows are missing'}; the rows up to the checkpoint at iteration {at} "
+            f"cannot be recomputed; use overwrite=true to run it again"
+        )
+    note = None
+    if problem:
+        since = f"the checkpoint at iteration {at}" if at else "the start"
+        note = f"repairing {p.csv}: {problem}; recomputing the rows after iteration {at} from {since}"
+    return Decision("resume", ckpt, at, note)
+
+
+def apply(plan: Plan, d: Decision) -> None:
+    """Carry out a decision's writes (under the run's lock)."""
     p = plan.paths
-    if plan.cfg.overwrite:
+    if d.wipe:
         for f in (p.csv, p.config, p.meta):
             f.unlink(missing_ok=True)
         shutil.rmtree(p.ckpt, ignore_errors=True)
-        return "fresh"
-    if not p.config.exists():
-        if p.csv.exists():
-            raise ConfigError("results_dir", plan.cfg.results_dir, f"{p.csv} exists without its config {p.config.name}; use overwrite=true")
-        return "fresh"
-    old = OmegaConf.to_container(OmegaConf.load(p.config))
-    diffs = diff_configs(comparable(old), comparable(config_dict(plan.cfg)))
-    if diffs:
-        raise ConfigError(
-            "results_dir", plan.cfg.results_dir,
-            f"{p.csv} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir",
-        )
-    # Complete only when the metadata says so (written after the final rows and checkpoint):
-    # a kill between those steps leaves a run that resumes from its last checkpoint instead.
-    status = json.loads(p.meta.read_text()).get("status") if p.meta.exists() else None
-    if status == "complete" and p.csv.exists() and last_iteration(p.csv) >= plan.iterations:
-        return "complete"
-    return "resume"
+        shutil.rmtree(p.csv.with_suffix(".tb"), ignore_errors=True)
+    if p.csv.exists():
+        truncate(p.csv, d.keep)
 
 
-def run(plan: Plan) -> str:
-    """Train (or resume, or skip) the run described by ``plan``; returns what happened."""
-    cfg = plan.cfg
-    state = prepare(plan)
-    if state == "complete":
-        if not cfg.quiet:
+def busy(plan: Plan, holder: str, multirun: bool) -> str:
+    folder = plan.paths.csv.parent
+    if multirun:  # a re-launched sweep leaves runs in progress to their process
+        if not plan.cfg.quiet:
+            print(f"in use: {folder}/{plan.paths.csv.stem} is held by {holder}; skipping")
+        return "busy"
+    raise RunError(f"{folder} is in use: {plan.paths.csv.stem} is held by {holder}; wait for it or stop it")
+
+
+def run(plan: Plan, multirun: bool = False) -> str:
+    """Train (or resume, or skip) the run described by ``plan``; returns what happened.
+
+    Only one process runs a given run: the lock on ``seed_<n>.lock`` is taken before anything is
+    written; a second process gets a RunError (or, inside a multirun, skips the run).
+    """
+    lock = RunLock(plan.paths.lock)
+    holder = lock.held_elsewhere()
+    if holder:
+        return busy(plan, holder, multirun)
+    decision = inspect(plan)  # refusals happen here, before anything is written
+    if decision.kind == "complete":
+        if not plan.cfg.quiet:
             print(f"complete: {plan.paths.csv} already has all {plan.iterations} iterations; skipping")
         return "complete"
-    th.set_num_threads(cfg.torch_threads)
-    agents = build_agents(plan)
-    start, wall0, started = 0, 0.0, datetime.now(timezone.utc).isoformat()
-    timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "aux_loss": 0.0, "evaluation": 0.0, "checkpoint": 0.0}
-    eval_steps = 0
-    ckpt = checkpoint.latest(plan.paths.ckpt) if state == "resume" else None
-    if ckpt is not None:
-        saved = checkpoint.load(ckpt, agents)
-        start, wall0, started = saved["iteration"], saved["run"]["wall"], saved["run"]["started"]
-        timing, eval_steps = saved["run"]["timing"], saved["run"]["eval_steps"]
-    if plan.paths.csv.exists():
-        truncate(plan.paths.csv, start)
-    write_text(plan.paths.config, OmegaConf.to_yaml(config_dict(cfg)))
-    meta = {**metadata_dict(), "started": started, "status": "running", "iterations": plan.iterations}
-    write_json(plan.paths.meta, meta)
-    log = CsvLog(plan.paths.csv)
-    if not cfg.quiet:
-        how = f"resuming at iteration {start + 1}" if start else "starting"
-        print(f"copier-run: {how}; writing {plan.paths.csv}", flush=True)
-    progress = Progress(plan.iterations, start, cfg.quiet)
-    t0 = time.perf_counter() - wall0
-    for it in range(start + 1, plan.iterations + 1):
-        rows, returns = iteration(plan, agents, it, timing)
-        eval_steps += sum(r.pop("_eval_steps", 0) for r in rows)
+    try:
+        lock.acquire()
+    except RunLocked as exc:
+        return busy(plan, exc.holder, multirun)
+    except OSError as exc:
+        raise ConfigError("results_dir", plan.cfg.results_dir, f"cannot write {plan.paths.lock.parent}: {exc.strerror}") from None
+    try:
+        decision = inspect(plan)  # again, now that no one else can change the files
+        if decision.kind == "complete":
+            return "complete"
+        if decision.note and not plan.cfg.quiet:
+            print(f"copier-run: {decision.note}", flush=True)
+        apply(plan, decision)
+        return train(plan, decision)
+    finally:
+        lock.release()
+
+
+def train(plan: Plan, decision: Decision) -> str:
+    cfg = plan.cfg
+    with Signals() as signals:
+        th.set_num_threads(cfg.torch_threads)
+        start, wall0, started = decision.keep, 0.0, datetime.now(timezone.utc).isoformat()
+        it = last_ckpt = start
+        try:
+            agents = build_agents(plan)
+            timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "aux_loss": 0.0, "evaluation": 0.0, "checkpoint": 0.0}
+            eval_steps = 0
+            if decision.ckpt is not None:
+                saved = checkpoint.load(decision.ckpt, agents)
+                start, wall0, started = saved["iteration"], saved["run"]["wall"], saved["run"]["started"]
+                timing, eval_steps = saved["run"]["timing"], saved["run"]["eval_steps"]
+            it, last_ckpt = start, start
+            with signals.critical():
+                write_text(plan.paths.config, OmegaConf.to_yaml(config_dict(cfg)))
+                meta = {**metadata_dict(), "started": started, "status": "running", "iterations": plan.iterations,
+                        "torch_threads": th.get_num_threads()}
+                write_json(plan.paths.meta, meta)
+                log = CsvLog(plan.paths.csv)
+            if not cfg.quiet:
+                how = f"resuming at iteration {start + 1}" if start else "starting"
+                print(f"copier-run: {how}; writing {plan.paths.csv}", flush=True)
+            progress = Progress(plan.iterations, start, cfg.quiet)
+            t0 = time.perf_counter() - wall0
+            try:
+                for it in range(start + 1, plan.iterations + 1):
+                    rows, returns = iteration(plan, agents, it, timing)
+                    eval_steps += sum(r.pop("_eval_steps", 0) for r in rows)
+                    wall = time.perf_counter() - t0
+                    for r in rows:
+                        r["wall_time_s"] = round(wall, 3)
+                    with signals.critical():
+                        log.append(rows)
+                    total = rows[0]["total_timesteps"]
+                    progress.update(it, plan.iterations, total, returns, total / max(wall, 1e-9), bool(returns))
+                    if it % cfg.checkpoint_every == 0 or it == plan.iterations:
+                        tc = time.perf_counter()
+                        with signals.critical():
+                            checkpoint.save(plan.paths.ckpt, it, agents, {"wall": wall, "started": started, "timing": timing, "eval_steps": eval_steps})
+                            last_ckpt = it
+                        timing["checkpoint"] += time.perf_counter() - tc
+            finally:
+                progress.close()
+        except Interrupted as exc:
+            exc.iteration, exc.resume_from = max(it, start + 1), last_ckpt
+            if plan.paths.meta.exists():
+                meta = json.loads(plan.paths.meta.read_text())
+                meta.update(status="interrupted", interrupted=datetime.now(timezone.utc).isoformat(),
+                            signal=exc.name, interrupted_at_iteration=exc.iteration, resume_from_iteration=exc.resume_from)
+                write_json(plan.paths.meta, meta)
+            raise
         wall = time.perf_counter() - t0
-        for r in rows:
-            r["wall_time_s"] = round(wall, 3)
-        log.append(rows)
-        total = rows[0]["total_timesteps"]
-        progress.update(it, plan.iterations, total, returns, total / max(wall, 1e-9), bool(returns))
-        if it % cfg.checkpoint_every == 0 or it == plan.iterations:
-            tc = time.perf_counter()
-            checkpoint.save(plan.paths.ckpt, it, agents, {"wall": wall, "started": started, "timing": timing, "eval_steps": eval_steps})
-            timing["checkpoint"] += time.perf_counter() - tc
-    progress.close()
-    wall = time.perf_counter() - t0
-    total = sum(a.learner.model.num_timesteps for a in agents)
-    meta.update(
-        status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 3),
-        train_timesteps=total, eval_timesteps=eval_steps, steps_per_s=round(total / wall, 1),
-        timing_s={k: round(v, 3) for k, v in timing.items()},
-    )
-    write_json(plan.paths.meta, meta)
+        total = sum(a.learner.model.num_timesteps for a in agents)
+        meta.update(
+            status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 3),
+            train_timesteps=total, eval_timesteps=eval_steps, steps_per_s=round(total / wall, 1),
+            timing_s={k: round(v, 3) for k, v in timing.items()},
+        )
+        with signals.critical():
+            write_json(plan.paths.meta, meta)
     if not cfg.quiet:
         print(f"done: {total} env steps in {wall:.1f} s ({total / wall:.0f} steps/s); results in {plan.paths.csv}")
     return "done"

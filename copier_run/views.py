@@ -63,13 +63,13 @@ def make_views(split: str, custom: dict[str, list[int] | None], n: int) -> tuple
     if given:
         keys = sorted(given)
         expected = [c.lower() for c in NAMES[: len(keys)]]
+        lists = [list(given[k]) for k in keys]
+        for key, idx in zip(keys, lists):  # a bad list is named before a missing one
+            check_indices(f"views.{key}", idx, n)
         if keys != expected:
             raise ConfigError(f"views.{keys[-1]}", given[keys[-1]], "custom views must be a, b, ... without gaps")
         if len(keys) < 2:
             raise ConfigError("views.b", None, "custom views need at least views.a and views.b")
-        lists = [list(given[k]) for k in keys]
-        for key, idx in zip(keys, lists):
-            check_indices(f"views.{key}", idx, n)
         name = "custom-" + "-".join(k + "_".join(map(str, v)) for k, v in zip(keys, lists))
     else:
         lists = split_indices(split, n)

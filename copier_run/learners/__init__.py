@@ -40,19 +40,42 @@ class SpacesEnv(gym.Env):
         raise RuntimeError("SpacesEnv only describes spaces; copier-run collects rollouts itself")
 
 
+#: learner key -> (low, high, low excluded): the range each number must lie in (all finite)
+RANGES = {
+    "n_steps": (1, 10**6, False),
+    "n_envs": (1, 4096, False),
+    "batch_size": (1, 10**7, False),
+    "n_epochs": (1, 10_000, False),
+    "learning_rate": (0.0, 10.0, True),
+    "gamma": (0.0, 1.0, True),
+    "gae_lambda": (0.0, 1.0, False),
+    "ent_coef": (0.0, 100.0, False),
+    "vf_coef": (0.0, 100.0, False),
+    "max_grad_norm": (0.0, 1e6, True),
+    "clip_range": (0.0, 10.0, True),
+    "log_std_init": (-20.0, 5.0, False),  # std from 2e-9 to 148: beyond is a typo
+    "baseline_reg": (0.0, 1e6, False),
+}
+
+
+def check_value(full_key: str, name: str, value) -> None:
+    """One learner setting: a known algo/activation, a layer list, or a finite number in range."""
+    if name == "algo" and value not in ALGOS:
+        raise ConfigError(full_key, value, f"unknown learner; choose one of {', '.join(ALGOS)}")
+    if name == "activation" and value not in ACTIVATIONS:
+        raise ConfigError(full_key, value, f"choose one of {', '.join(ACTIVATIONS)}")
+    if name == "net_arch" and (len(value) > 16 or any(not 1 <= w <= 65536 for w in value)):
+        raise ConfigError(full_key, list(value), "needs at most 16 layers of 1 to 65536 units")
+    if name in RANGES:
+        lo, hi, open_lo = RANGES[name]
+        if not np.isfinite(value) or not (lo < value if open_lo else lo <= value) or value > hi:
+            raise ConfigError(full_key, value, f"must lie in {'(' if open_lo else '['}{lo}, {hi}]")
+
+
 def check(cfg, key: str) -> None:
-    """Reject an unknown algo or activation with a line naming the config key."""
-    if cfg.algo not in ALGOS:
-        raise ConfigError(f"{key}.algo", cfg.algo, f"unknown learner; choose one of {', '.join(ALGOS)}")
-    if cfg.activation not in ACTIVATIONS:
-        raise ConfigError(f"{key}.activation", cfg.activation, f"choose one of {', '.join(ACTIVATIONS)}")
-    for name in ("n_steps", "n_envs", "batch_size", "n_epochs"):
-        if getattr(cfg, name) <= 0:
-            raise ConfigError(f"{key}.{name}", getattr(cfg, name), "must be positive")
-    if not np.isfinite(cfg.learning_rate) or cfg.learning_rate <= 0:
-        raise ConfigError(f"{key}.learning_rate", cfg.learning_rate, "must be positive and finite")
-    if not 0 < cfg.gamma <= 1:
-        raise ConfigError(f"{key}.gamma", cfg.gamma, "must lie in (0, 1]")
+    """Reject a bad learner setting with a line naming the config key (``learner.gamma``)."""
+    for name, value in cfg.items():
+        check_value(f"{key}.{name}", name, value)
 
 
 @dataclass

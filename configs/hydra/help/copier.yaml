@@ -1,0 +1,40 @@
+# `copier-run --help`: the program, its config groups (listed by Hydra), the main keys, examples.
+app_name: copier-run
+header: |
+  copier-run: co-training for policy learning (CoPiEr, Song, Lanka, Yue, Ono, UAI 2019).
+  One policy per view of the state; the views teach each other through an auxiliary loss.
+
+  Usage: copier-run [group=option ...] [key=value ...]        one run
+         copier-run -m key=v1,v2 ...                          a sweep (Hydra multirun)
+         copier-run --cfg job [overrides]                     print the composed config
+footer: |
+  Examples:
+    copier-run env=hopper views=odd_even                      # CoPiEr on Hopper, the paper's split
+    copier-run -m seed=0,1,2 hydra/launcher=joblib            # three seeds on the local cores
+
+  Precedence: a value on the command line wins over every preset (env, experiment); the env's
+  env.learner settings win over the learner groups' files unless the command line sets that
+  learner key; of two values for one key on the command line, the last wins.
+  Records: <results_dir>/<env>/<views>/<method>/seed_<n>.{csv,yaml,json}. README.md has the rest.
+  Hydra's own flags: --hydra-help.
+template: |
+  ${hydra.help.header}
+  == Config groups (group=option) ==
+  $APP_CONFIG_GROUPShydra/launcher: basic, joblib, submitit_local, submitit_slurm, ray (after make install-ray)
+
+  == Main keys (key=value) ==
+  method=copier|single|union|full    CoPiEr, or a baseline of the paper
+  seed=INT                           seeds model init, env resets and action sampling (>= 0)
+  total_timesteps=INT                env steps of one compared policy (CoPiEr splits it over views)
+  lam=FLOAT                          weight of the auxiliary loss (default: the env's env.lam)
+  lam_schedule=constant|linear       linear goes from lam to lam_final over the run
+  exchange.loss=kl|bc                the auxiliary loss: KL to the partners or behaviour cloning
+  views.a=[..] views.b=[..]          custom views: the state coordinates each view keeps
+  learner.<key>=...                  learner settings (learner_a./learner_b. for one view)
+  env.id=ID env.kwargs.<k>=...       any gymnasium id (env=gym) and its gymnasium.make keywords
+  eval_episodes=INT eval_every=INT   evaluation episodes, every how many iterations
+  checkpoint_every=INT               iterations between checkpoints (what a kill can lose)
+  results_dir=PATH overwrite=BOOL    where records go; replace a finished run
+  quiet=BOOL torch_threads=INT       silence output; torch threads per run
+
+  ${hydra.help.footer}

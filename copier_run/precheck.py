@@ -1,0 +1,129 @@
+"""Check a command line before Hydra acts on it: every job it would run composes and plans.
+
+Hydra reports a bad override over a dozen lines, and a multirun only finds a bad value when the
+job that has it runs (after creating its sweep folder and running the jobs before it). Here the
+command line is expanded the way Hydra's basic sweeper expands it (the config's
+``hydra.sweeper.params``, then the command line's overrides, as a cartesian product), each job is
+composed and planned without writing anything, and the first problem becomes one line.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+from hydra import compose, initialize_config_dir
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import MissingConfigException
+from omegaconf import OmegaConf
+
+from copier_run.config import bool_keys
+from copier_run.errors import ConfigError
+
+#: Hydra flags after which no job runs (the help texts)
+NO_JOB = ("help", "hydra_help", "info", "shell_completion")
+
+
+def _first_line(text: str) -> str:
+    lines = str(text).strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def composition_error(exc: Exception) -> str:
+    """Hydra's and OmegaConf's composition errors as one line naming the override."""
+    if isinstance(exc, MissingConfigException):
+        group, _, option = (exc.missing_cfg_file or "").partition("/")
+        choices = ", ".join(o for o in (exc.options or []) if not o.endswith("_schema"))
+        if group and option:
+            return f"{group}={option}: no such option in configs/{group}/ (choose one of {choices})"
+    first = _first_line(exc)
+    cause = exc.__cause__ or exc.__context__
+    why = _first_line(cause) if cause else ""
+    return f"{first.rstrip('.')}: {why}" if why and why != first else first
+
+
+def check_bools(overrides) -> str | None:
+    """Booleans take true or false only: OmegaConf would read ``overwrite=1`` as true."""
+    keys = bool_keys()
+    for o in overrides:
+        key = o.key_or_group
+        if key not in keys:
+            continue
+        values = list(o.sweep_iterator()) if o.is_discrete_sweep() else [o.value()]
+        for v in values:
+            if not isinstance(v, bool):
+                return f"{key}={v}: must be true or false"
+    return None
+
+
+def sweep_jobs(overrides) -> list[list[str]] | None:
+    """The override lists of every job of a sweep, as Hydra's basic sweeper forms them
+    (None if some sweep cannot be expanded here, e.g. a glob over config options)."""
+    lists = []
+    for o in overrides:
+        key = o.get_key_element()
+        try:
+            if o.is_sweep_override():
+                lists.append([f"{key}={v}" for v in o.sweep_string_iterator()])
+            else:
+                lists.append([f"{key}={o.get_value_element_as_str()}"])
+        except Exception:
+            return None
+    return [list(job) for job in itertools.product(*lists)]
+
+
+def check_job(configs: str, overrides: list[str]) -> str | None:
+    """Compose one job and plan it; its first problem as one line, or None."""
+    from copier_run.plan import make_plan  # torch and SB3 load only once a job is checked
+
+    try:
+        with initialize_config_dir(configs, version_base="1.3"):
+            cfg = compose("config", overrides=overrides)
+        OmegaConf.to_container(cfg, resolve=True)
+    except Exception as exc:
+        return composition_error(exc)
+    try:
+        make_plan(cfg, overrides)
+    except ConfigError as exc:
+        return str(exc)
+    return None
+
+
+def check_command_line(configs: str, args: list[str]) -> str | None:
+    """The first problem of the jobs ``copier-run args`` would run, as one line; None if none."""
+    from hydra._internal.utils import get_args_parser  # Hydra's own argument parser
+
+    parsed = get_args_parser().parse_args(args)  # a bad flag: argparse's usage line, exit 2
+    if any(getattr(parsed, f, None) for f in NO_JOB):
+        return None
+    parser = OverridesParser.create()
+    try:
+        given = parser.parse_overrides(parsed.overrides)
+    except Exception as exc:
+        return composition_error(exc)
+    problem = check_bools(given)
+    if problem:
+        return problem
+    plain = [o.input_line for o in given if not o.is_sweep_override()]
+    try:  # the config (without sweeps) tells whether this is a multirun, and its sweep params
+        with initialize_config_dir(configs, version_base="1.3"):
+            hydra_cfg = compose("config", overrides=plain, return_hydra_config=True).hydra
+    except Exception as exc:
+        return composition_error(exc)
+    multirun = parsed.multirun or hydra_cfg.mode is not None and str(hydra_cfg.mode) in ("MULTIRUN", "RunMode.MULTIRUN")
+    if not multirun:
+        return check_job(configs, parsed.overrides)
+    params = [f"{k}={v}" for k, v in (hydra_cfg.sweeper.get("params") or {}).items()]
+    try:
+        jobs = sweep_jobs(parser.parse_overrides(params) + given)
+    except Exception as exc:
+        return composition_error(exc)
+    if jobs is None:
+        return None  # Hydra checks what cannot be expanded here
+    problem = check_bools(parser.parse_overrides(params))
+    if problem:
+        return problem
+    for job in jobs:
+        problem = check_job(configs, job)
+        if problem:
+            return problem if len(jobs) == 1 else f"{problem} (in the sweep job {' '.join(job)})"
+    return None
