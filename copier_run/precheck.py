@@ -10,6 +10,7 @@ composed and planned without writing anything, and the first problem becomes one
 from __future__ import annotations
 
 import itertools
+import re
 
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -28,8 +29,8 @@ def _first_line(text: str) -> str:
     return lines[0] if lines else ""
 
 
-def composition_error(exc: Exception) -> str:
-    """Hydra's and OmegaConf's composition errors as one line naming the override."""
+def composition_error(exc: Exception, overrides: list[str] = ()) -> str:
+    """Hydra's and OmegaConf's composition errors as one line that starts with the override."""
     if isinstance(exc, MissingConfigException):
         group, _, option = (exc.missing_cfg_file or "").partition("/")
         choices = ", ".join(o for o in (exc.options or []) if not o.endswith("_schema"))
@@ -38,6 +39,14 @@ def composition_error(exc: Exception) -> str:
     first = _first_line(exc)
     cause = exc.__cause__ or exc.__context__
     why = _first_line(cause) if cause else ""
+    merging = re.match(r"Error merging override (\S+)", first)
+    if merging:  # "Error merging override seed=abc" + OmegaConf's reason
+        return f"{merging.group(1)}: {why or first}"
+    missing = re.match(r"Could not override '([^']+)'", first)
+    if missing:  # a key the schema does not have, given without +
+        key = missing.group(1)
+        given = next((o for o in overrides if o.split("=", 1)[0].lstrip("+~") == key), key)
+        return f"{given}: no such key in the config (with or without +)"
     return f"{first.rstrip('.')}: {why}" if why and why != first else first
 
 
@@ -80,7 +89,7 @@ def check_job(configs: str, overrides: list[str]) -> str | None:
             cfg = compose("config", overrides=overrides)
         OmegaConf.to_container(cfg, resolve=True)
     except Exception as exc:
-        return composition_error(exc)
+        return composition_error(exc, overrides)
     try:
         make_plan(cfg, overrides)
     except ConfigError as exc:
@@ -108,7 +117,7 @@ def check_command_line(configs: str, args: list[str]) -> str | None:
         with initialize_config_dir(configs, version_base="1.3"):
             hydra_cfg = compose("config", overrides=plain, return_hydra_config=True).hydra
     except Exception as exc:
-        return composition_error(exc)
+        return composition_error(exc, plain)
     multirun = parsed.multirun or hydra_cfg.mode is not None and str(hydra_cfg.mode) in ("MULTIRUN", "RunMode.MULTIRUN")
     if not multirun:
         return check_job(configs, parsed.overrides)

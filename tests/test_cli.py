@@ -79,6 +79,8 @@ def run_cli(cwd: Path, *args: str, res: Path | None = None, timeout: float = TIM
     cwd.mkdir(parents=True, exist_ok=True)
     res = res if res is not None else cwd / "res"
     argv = [*args, f"results_dir={res}"]  # flags such as -m must come first (Hydra's argparse)
+    if any(a.startswith("results_dir=") for a in args):  # the test names its own (bad) results_dir
+        argv = list(args)
     p = subprocess.run([*cli(), *argv], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=child_env())
     return Result(list(argv), cwd, res, p.returncode, p.stdout, p.stderr)
 
@@ -152,11 +154,14 @@ def assert_complete(rows: list[dict], views: list[str], n: int) -> None:
 # ------------------------------------------------------------------------------- 1. bad inputs
 
 
-#: (id, overrides, key, value): the message must name key and value on one line of stderr
+#: (id, overrides, key, value): exit 2, and one stderr line names the key and (unless None) the value
 BAD = [
     ("env-group", ["env=nosuch"], "env", "nosuch"),
     ("env-id", ["env=gym", "env.id=NoSuch-v0"], "env.id", "NoSuch-v0"),
     ("env-id-missing", ["env=gym"], "env.id", "???"),
+    ("env-kwargs-bad-value", ["+env.kwargs.max_episode_steps=0"], "env.kwargs", "max_episode_steps"),
+    ("env-kwargs-unknown", ["+env.kwargs.nosuch=1"], "env.kwargs", "nosuch"),
+    ("env-default-views", ["env.default_views=nosuch"], "env.default_views", "nosuch"),
     ("learner-group", ["learner=nosuch"], "learner", "nosuch"),
     ("learner-algo", ["learner.algo=nosuch"], "learner.algo", "nosuch"),
     ("exchange-group", ["exchange=nosuch"], "exchange", "nosuch"),
@@ -164,25 +169,75 @@ BAD = [
     ("views-split", ["views.split=nosuch"], "views.split", "nosuch"),
     ("view-out-of-range", ["views.a=[0,99]", "views.b=[1]"], "views.a", "99"),
     ("view-negative", ["views.a=[-1]", "views.b=[1]"], "views.a", "-1"),
+    ("view-negative-alone", ["views.a=[-1]"], "views.a", "-1"),
     ("view-duplicated", ["views.a=[0,0]", "views.b=[1]"], "views.a", re.compile(r"\[0, ?0\]")),
+    ("view-duplicated-alone", ["views.a=[0,0]"], "views.a", re.compile(r"\[0, ?0\]")),
     ("view-empty", ["views.a=[]", "views.b=[1]"], "views.a", "[]"),
+    ("view-empty-alone", ["views.a=[]"], "views.a", "[]"),
     ("view-b-missing", ["views.a=[0,1]"], "views.b", None),
     ("total-timesteps-zero", ["total_timesteps=0"], "total_timesteps", "0"),
     ("total-timesteps-negative", ["total_timesteps=-4096"], "total_timesteps", "-4096"),
     ("total-timesteps-below-batch", ["total_timesteps=100"], "total_timesteps", "100"),
+    ("total-timesteps-huge", ["total_timesteps=100000000000000000000"], "total_timesteps", "100000000000000000000"),
+    ("eval-episodes-huge", ["eval_episodes=100000000000000000000"], "eval_episodes", "100000000000000000000"),
+    ("eval-episodes-zero", ["eval_episodes=0"], "eval_episodes", "0"),
+    ("eval-every-zero", ["eval_every=0"], "eval_every", "0"),
+    ("checkpoint-every-huge", ["checkpoint_every=10000000000"], "checkpoint_every", "10000000000"),
+    ("torch-threads-zero", ["torch_threads=0"], "torch_threads", "0"),
+    ("seed-huge", ["seed=100000000000000000000"], "seed", "100000000000000000000"),
     ("lam-negative", ["lam=-1"], "lam", "-1"),
     ("lam-nan", ["lam=nan"], "lam", "nan"),
     ("lam-inf", ["lam=inf"], "lam", "inf"),
+    ("lam-final-nan", ["lam_final=nan"], "lam_final", "nan"),
     ("seed-float", ["seed=1.5"], "seed", "1.5"),
     ("seed-string", ["seed=abc"], "seed", "abc"),
     ("seed-negative", ["seed=-1"], "seed", "-1"),
+    ("policy-bits-negative", ["diagnostics.policy_bits=-100"], "diagnostics.policy_bits", "-100"),
+    ("policy-bits-nan", ["diagnostics.policy_bits=nan"], "diagnostics.policy_bits", "nan"),
+    ("sigma-one", ["diagnostics.sigma=1"], "diagnostics.sigma", "1"),
+    ("ent-coef-nan", ["learner.ent_coef=nan"], "learner.ent_coef", "nan"),
+    ("max-grad-norm-zero", ["learner.max_grad_norm=0"], "learner.max_grad_norm", "0"),
+    ("max-grad-norm-inf", ["learner.max_grad_norm=inf"], "learner.max_grad_norm", "inf"),
+    ("clip-range-negative", ["learner.clip_range=-0.2"], "learner.clip_range", "-0.2"),
+    ("gae-lambda-above-one", ["learner.gae_lambda=1.5"], "learner.gae_lambda", "1.5"),
+    ("vf-coef-nan", ["learner.vf_coef=nan"], "learner.vf_coef", "nan"),
+    ("log-std-init-inf", ["learner.log_std_init=inf"], "learner.log_std_init", "inf"),
+    ("gamma-zero", ["learner.gamma=0"], "learner.gamma", "0"),
+    ("n-envs-huge", ["learner.n_envs=100000"], "learner.n_envs", "100000"),
+    ("env-learner-gamma", ["env.learner.gamma=2"], "env.learner.gamma", "2"),
+    ("learner-a-ent-coef", ["learner_a=pg", "learner_a.ent_coef=nan"], "learner_a.ent_coef", "nan"),
     ("unknown-key", ["nosuchkey=1"], "nosuchkey", None),
+    ("unknown-key-plus", ["+foo=1"], "foo", "1"),
+    ("unknown-key-plus-typo", ["+total_timestep=10"], "total_timestep", "10"),
+    ("unknown-nested-key-plus", ["+learner.nosuch=1"], "learner.nosuch", "1"),
+    ("overwrite-int", ["overwrite=1"], "overwrite", "1"),
+    ("quiet-int", ["quiet=2"], "quiet", "2"),
+    ("eval-deterministic-string", ["eval_deterministic=yes"], "eval_deterministic", "yes"),
+    ("learner-bool-int", ["learner.ortho_init=0"], "learner.ortho_init", "0"),
+    ("results-dir-empty", ["results_dir="], "results_dir", None),
+    ("results-dir-unwritable", ["results_dir=/proc/copier-run-test"], "results_dir", "/proc/copier-run-test"),
     ("learner-a-batch", ["learner_a=ppo"], "learner_a.n_steps", "256"),
+    ("cfg-job-bad-group", ["--cfg", "job", "env=hoper"], "env", "hoper"),
+    ("multirun-bad-group", ["-m", "env=hoper"], "env", "hoper"),
+    ("multirun-bad-value-in-sweep", ["-m", "seed=0,1", "lam=0.1,-1"], "lam", "-1"),
+    ("multirun-bad-bool-in-sweep", ["-m", "overwrite=false,1"], "overwrite", "1"),
 ]
+
+
+#: the cases also run as a real process (exit status, no traceback from the interpreter itself)
+SUBPROCESS = ["env-group", "env-kwargs-bad-value", "eval-episodes-huge", "overwrite-int", "unknown-key-plus",
+              "seed-string", "view-empty-alone", "results-dir-unwritable", "cfg-job-bad-group", "multirun-bad-group",
+              "multirun-bad-value-in-sweep"]
 
 
 def _case(p):
     return p.values if hasattr(p, "values") else p
+
+
+def _argv(overrides: list[str]) -> list[str]:
+    # flags (-m, --cfg job) first, as Hydra's argparse wants; the case's own values after TINY's
+    flags = overrides[:2] if overrides[0] == "--cfg" else overrides[:1] if overrides[0] == "-m" else []
+    return [*flags, *TINY, *overrides[len(flags):]]
 
 
 @pytest.fixture(scope="module")
@@ -191,8 +246,25 @@ def bad_results(tmp_path_factory) -> dict[str, Result]:
     jobs = {}
     for p in BAD:
         name, overrides, _, _ = _case(p)
-        jobs[name] = (base / name, [*TINY, *overrides])
+        if name in SUBPROCESS:
+            jobs[name] = (base / name, _argv(overrides))
     return run_many(jobs)
+
+
+def run_entry(cwd: Path, args: list[str], capsys, monkeypatch) -> Result:
+    """The console script's entry point in this process (same code path, no interpreter start)."""
+    from copier_run import cli as cli_module
+
+    cwd.mkdir(parents=True, exist_ok=True)
+    res = cwd / "res"
+    argv = list(args) if any(a.startswith("results_dir=") for a in args) else [*args, f"results_dir={res}"]
+    monkeypatch.chdir(cwd)
+    monkeypatch.setattr(sys, "argv", ["copier-run", *argv])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        cli_module.entry()
+    out = capsys.readouterr()
+    return Result(argv, cwd, res, exc.value.code, out.out, out.err)
 
 
 def assert_wrote_nothing(r: Result) -> None:
@@ -214,17 +286,40 @@ def assert_names(stderr: str, key: str, value) -> None:
     assert lines, f"no stderr line names {key!r} and {value!r}:\n{stderr}"
 
 
+def assert_one_line_naming(r: Result, key: str, value) -> None:
+    assert r.returncode == 2, r.describe()
+    assert "Traceback" not in r.output, r.describe()
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("copier-run: error: "), r.describe()
+    assert_names(r.stderr, key, value)
+    # the line names this key first ("key=value: why"), not some other key
+    assert lines[0].removeprefix("copier-run: error: ").startswith(key), r.describe()
+    assert_wrote_nothing(r)
+
+
 @pytest.mark.parametrize(
     "name,overrides,key,value",
     [p if hasattr(p, "values") else pytest.param(*p, id=p[0]) for p in BAD],
 )
-def test_bad_input_fails_cleanly(bad_results, name, overrides, key, value):
-    r = bad_results[name]
-    assert r.returncode != 0, r.describe()
-    assert "Traceback" not in r.output, r.describe()
-    assert r.stderr.strip(), "no message on stderr"
-    assert_names(r.stderr, key, value)
-    assert_wrote_nothing(r)
+def test_bad_input_fails_cleanly(tmp_path, capsys, monkeypatch, name, overrides, key, value):
+    assert_one_line_naming(run_entry(tmp_path / "cwd", _argv(overrides), capsys, monkeypatch), key, value)
+
+
+@pytest.mark.parametrize("name", SUBPROCESS)
+def test_bad_input_fails_cleanly_as_a_process(bad_results, name):
+    (_, _, key, value), = [_case(p) for p in BAD if _case(p)[0] == name]
+    assert_one_line_naming(bad_results[name], key, value)
+
+
+def test_results_dir_that_is_a_file_is_refused(tmp_path):
+    target = tmp_path / "a-file"
+    target.write_text("not a folder\n")
+    cwd = tmp_path / "cwd"
+    r = run_cli(cwd, *TINY, res=target)
+    assert r.returncode == 2 and "Traceback" not in r.output, r.describe()
+    assert r.stderr.strip().splitlines() == [f"copier-run: error: results_dir={target}: {target} exists and is not a folder"]
+    assert target.read_text() == "not a folder\n"
+    assert_wrote_nothing(Result(r.args, cwd, cwd / "res", r.returncode, r.stdout, r.stderr))
 
 
 def test_check_shared_actions_rejects_different_action_spaces():
@@ -247,12 +342,13 @@ def test_check_shared_actions_rejects_different_action_spaces():
         assert "exchange.mode" in str(exc.value) and "interactive" in str(exc.value)
 
 
-def test_bad_multirun_fails_cleanly(tmp_path):
-    r = run_cli(tmp_path, "-m", "seed=0,1", "lam=-1", *TINY)
-    assert r.returncode != 0, r.describe()
-    assert "Traceback" not in r.output, r.describe()
-    assert_names(r.stderr, "lam", "-1")
-    assert not r.res.exists() or not any(r.res.rglob("*.csv")), "a CSV was written"
+def test_bad_multirun_fails_before_any_job(tmp_path):
+    # the bad value is in the last job of the sweep: no job runs, no sweep folder is made
+    r = run_cli(tmp_path, "-m", *TINY, "seed=0,1,2", "eval_every=1,0")
+    assert r.returncode == 2, r.describe()
+    assert "Traceback" not in r.output and len(r.stderr.strip().splitlines()) == 1, r.describe()
+    assert_names(r.stderr, "eval_every", "0")
+    assert_wrote_nothing(r)
 
 
 # ------------------------------------------------------- a base run shared by several tests
