@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install run test bench table-control fig-control reproduce-control clean
+.PHONY: install install-ray run test bench table-control fig-control reproduce-control clean
 
 install: $(STAMP)
 
@@ -12,6 +12,13 @@ $(STAMP): pyproject.toml constraints.txt
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
+
+# The optional Hydra Ray launcher (hydra/launcher=ray), pinned by constraints-ray.txt. Not a pip
+# extra: hydra-ray-launcher 1.2.2 declares cloudpickle<3 against our cloudpickle 3.1.3, so ray (core)
+# is installed with its own dependencies and the launcher with --no-deps (it imports only ray and hydra).
+install-ray: install
+	$(PY) -m pip install --quiet -c constraints.txt -c constraints-ray.txt ray
+	$(PY) -m pip install --quiet --no-deps -c constraints.txt -c constraints-ray.txt hydra-ray-launcher
 
 run: install
 	$(VENV)/bin/copier-run
