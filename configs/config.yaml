@@ -23,6 +23,7 @@ eval_episodes: 10
 eval_every: 10
 checkpoint_every: 10
 results_dir: results/runs
+logger: csv             # csv, or tensorboard: also TensorBoard events in <stem>.tb/ beside the CSV
 
 hydra:
   output_subdir: null   # the run's own .yaml/.json beside its CSV are the record

@@ -41,6 +41,13 @@ class LamSchedule(str, Enum):
     linear = "linear"  # from lam at the first iteration to lam_final at the last
 
 
+class LoggerKind(str, Enum):
+    """What a run records beyond its metadata: the CSV, or the CSV and TensorBoard events."""
+
+    csv = "csv"  # only the CSV
+    tensorboard = "tensorboard"  # also <stem>.tb/: SB3's train/* scalars and copier/<column> (tblog.py)
+
+
 @dataclass
 class EnvConfig:
     """A gymnasium environment with a Box observation: the full state that views project."""
@@ -144,10 +151,11 @@ class RunConfig:
     results_dir: str = "results/runs"
     overwrite: bool = False
     quiet: bool = False
+    logger: LoggerKind = LoggerKind.csv
 
 
 #: keys that change how a run is reported or stored, not what it computes
-RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_threads")
+RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_threads", "logger")
 
 
 def register() -> None:

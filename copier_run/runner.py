@@ -19,7 +19,7 @@ import numpy as np
 import torch as th
 from omegaconf import OmegaConf
 
-from copier_run import checkpoint, diagnostics, exchange, learners
+from copier_run import checkpoint, diagnostics, exchange, learners, tblog
 from copier_run.envs import make_envs
 from copier_run.errors import ConfigError
 from copier_run.plan import Plan, PolicySpec
@@ -121,6 +121,7 @@ def prepare(plan: Plan) -> str:
         for f in (p.csv, p.config, p.meta):
             f.unlink(missing_ok=True)
         shutil.rmtree(p.ckpt, ignore_errors=True)
+        tblog.remove(p.csv)
         return "fresh"
     if not p.config.exists():
         if p.csv.exists():
@@ -165,6 +166,7 @@ def run(plan: Plan) -> str:
     meta = {**metadata_dict(), "started": started, "status": "running", "iterations": plan.iterations}
     write_json(plan.paths.meta, meta)
     log = CsvLog(plan.paths.csv)
+    tb = tblog.open_log(plan, agents)
     if not cfg.quiet:
         how = f"resuming at iteration {start + 1}" if start else "starting"
         print(f"copier-run: {how}; writing {plan.paths.csv}", flush=True)
@@ -177,6 +179,7 @@ def run(plan: Plan) -> str:
         for r in rows:
             r["wall_time_s"] = round(wall, 3)
         log.append(rows)
+        tb.write(rows)
         total = rows[0]["total_timesteps"]
         progress.update(it, plan.iterations, total, returns, total / max(wall, 1e-9), bool(returns))
         if it % cfg.checkpoint_every == 0 or it == plan.iterations:
@@ -184,6 +187,7 @@ def run(plan: Plan) -> str:
             checkpoint.save(plan.paths.ckpt, it, agents, {"wall": wall, "started": started, "timing": timing, "eval_steps": eval_steps})
             timing["checkpoint"] += time.perf_counter() - tc
     progress.close()
+    tb.close()
     wall = time.perf_counter() - t0
     total = sum(a.learner.model.num_timesteps for a in agents)
     meta.update(
