@@ -19,7 +19,7 @@ import numpy as np
 import torch as th
 from omegaconf import OmegaConf
 
-from copier_run import checkpoint, diagnostics, exchange, learners
+from copier_run import checkpoint, diagnostics, exchange, learners, tblog
 from copier_run.envs import make_envs
 from copier_run.errors import ConfigError, RunError
 from copier_run.interrupt import Interrupted, Signals
@@ -180,7 +180,7 @@ def apply(plan: Plan, d: Decision) -> None:
         for f in (p.csv, p.config, p.meta):
             f.unlink(missing_ok=True)
         shutil.rmtree(p.ckpt, ignore_errors=True)
-        shutil.rmtree(p.csv.with_suffix(".tb"), ignore_errors=True)
+        tblog.remove(p.csv)
     if p.csv.exists():
         truncate(p.csv, d.keep)
 
@@ -248,6 +248,7 @@ def train(plan: Plan, decision: Decision) -> str:
                         "torch_threads": th.get_num_threads()}
                 write_json(plan.paths.meta, meta)
                 log = CsvLog(plan.paths.csv)
+            tb = tblog.open_log(plan, agents)
             if not cfg.quiet:
                 how = f"resuming at iteration {start + 1}" if start else "starting"
                 print(f"copier-run: {how}; writing {plan.paths.csv}", flush=True)
@@ -262,6 +263,7 @@ def train(plan: Plan, decision: Decision) -> str:
                         r["wall_time_s"] = round(wall, 3)
                     with signals.critical():
                         log.append(rows)
+                    tb.write(rows)
                     total = rows[0]["total_timesteps"]
                     progress.update(it, plan.iterations, total, returns, total / max(wall, 1e-9), bool(returns))
                     if it % cfg.checkpoint_every == 0 or it == plan.iterations:
@@ -272,6 +274,7 @@ def train(plan: Plan, decision: Decision) -> str:
                         timing["checkpoint"] += time.perf_counter() - tc
             finally:
                 progress.close()
+                tb.close()
         except Interrupted as exc:
             exc.iteration, exc.resume_from = max(it, start + 1), last_ckpt
             if plan.paths.meta.exists():

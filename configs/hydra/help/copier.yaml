@@ -36,5 +36,6 @@ template: |
   checkpoint_every=INT               iterations between checkpoints (what a kill can lose)
   results_dir=PATH overwrite=BOOL    where records go; replace a finished run
   quiet=BOOL torch_threads=INT       silence output; torch threads per run
+  logger=csv|tensorboard             also write TensorBoard events beside the CSV
 
   ${hydra.help.footer}
