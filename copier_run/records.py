@@ -90,15 +90,19 @@ def read_rows(path: Path) -> list[dict]:
     return list(csv.DictReader(io.StringIO(text)))
 
 
-def truncate(path: Path, last_iteration: int) -> None:
+def truncate(path: Path, last_iteration: int, rows_per_iteration: int | None = None) -> None:
     """Keep the rows of iterations <= last_iteration (resuming from that checkpoint).
 
-    Rows are kept up to the first one that is not whole or belongs to a later iteration, so a
-    damaged tail (checked by :func:`check_csv` to lie after ``last_iteration``) is dropped whole.
+    Rows are kept up to the first one that is not whole or belongs to a later iteration, and at
+    most ``last_iteration * rows_per_iteration`` of them, so a damaged tail (which
+    :func:`check_csv` found to lie after that prefix, duplicates included) is dropped whole.
     """
     lines = path.read_text(encoding="utf-8", errors="replace").split("\n")
     kept = [",".join(COLUMNS)]
-    for line in lines[1:-1]:  # lines[-1] is '' or an unterminated last line: never kept
+    body = lines[1:-1]  # lines[-1] is '' or an unterminated last line: never kept
+    if rows_per_iteration is not None:
+        body = body[: last_iteration * rows_per_iteration]
+    for line in body:
         fields = next(csv.reader([line])) if line else []
         try:
             ok = len(fields) == len(COLUMNS) and int(fields[0]) <= last_iteration

@@ -182,7 +182,7 @@ def apply(plan: Plan, d: Decision) -> None:
         shutil.rmtree(p.ckpt, ignore_errors=True)
         tblog.remove(p.csv)
     if p.csv.exists():
-        truncate(p.csv, d.keep)
+        truncate(p.csv, d.keep, len(row_labels(plan)))
 
 
 def busy(plan: Plan, holder: str, multirun: bool) -> str:

@@ -155,3 +155,82 @@ def test_write_json_is_sorted_and_complete(tmp_path):
     p = tmp_path / "m.json"
     write_json(p, {"b": 1, "a": [1, 2]})
     assert p.read_text() == '{\n  "a": [\n    1,\n    2\n  ],\n  "b": 1\n}\n'
+
+
+# ------------------------------------------------------------ check_csv: what a resume may trust
+
+
+def write_csv(tmp_path, rows, tail=""):
+    """A run CSV with the given rows (via CsvLog) and ``tail`` appended raw (damage)."""
+    p = tmp_path / "seed_0.csv"
+    log = CsvLog(p)
+    if rows:
+        log.append(rows)
+    if tail:
+        with open(p, "a", encoding="utf-8") as f:
+            f.write(tail)
+    return p
+
+
+def rows_for(iterations, views=("A", "B")):
+    return [row(it, v) for it in iterations for v in views]
+
+
+def test_check_csv_whole_file(tmp_path):
+    from copier_run.records import check_csv
+
+    p = write_csv(tmp_path, rows_for([1, 2, 3]))
+    c = check_csv(p, ["A", "B"])
+    assert (c.good, c.problem) == (3, None)
+    (tmp_path / "empty").mkdir()
+    c = check_csv(write_csv(tmp_path / "empty", []), ["A", "B"])
+    assert (c.good, c.problem) == (0, None)
+
+
+@pytest.mark.parametrize(
+    "rows,tail,good,words",
+    [
+        # a kill mid-write: the last line has no newline
+        (rows_for([1, 2]), "3,A,300,600,nan", 2, "half-written"),
+        # iteration 3 has only view A
+        (rows_for([1, 2]) + [row(3, "A")], "", 2, "no row for view B"),
+        # iteration 2's rows twice
+        (rows_for([1, 2, 2, 3]), "", 2, "duplicate"),
+        # iteration 2 missing entirely
+        (rows_for([1, 3]), "", 1, "out of order"),
+        # a line cut short in the middle of the file
+        (rows_for([1]), "2,A,200\n2,B," + ",".join(["1"] * 13) + "\n", 1, "3 of 15 columns"),
+        # a number column holding text
+        (rows_for([1]) + [row(2, "A", kl="oops"), row(2, "B")], "", 1, "not a number"),
+    ],
+)
+def test_check_csv_finds_damage_and_trusts_the_prefix(tmp_path, rows, tail, good, words):
+    from copier_run.records import check_csv
+
+    c = check_csv(write_csv(tmp_path, rows, tail), ["A", "B"])
+    assert c.good == good
+    assert c.problem is not None and words in c.problem, c.problem
+
+
+def test_check_csv_bad_header_and_missing_file(tmp_path):
+    from copier_run.records import check_csv
+
+    p = tmp_path / "seed_0.csv"
+    assert check_csv(p, ["A"]).problem == "the file is missing"
+    p.write_text("iteration,view\n1,A\n")
+    c = check_csv(p, ["A"])
+    assert c.good == 0 and "header" in c.problem
+
+
+def test_truncate_drops_a_damaged_tail_whole(tmp_path):
+    p = write_csv(tmp_path, rows_for([1, 2, 3]), "4,A,1,2")
+    truncate(p, 2)
+    got = read_rows(p)
+    assert [(int(r["iteration"]), r["view"]) for r in got] == [(1, "A"), (1, "B"), (2, "A"), (2, "B")]
+    assert p.read_text().endswith("\n")
+
+
+def test_truncate_with_rows_per_iteration_drops_duplicates_of_the_last_kept_iteration(tmp_path):
+    p = write_csv(tmp_path, rows_for([1, 2, 2]))  # iteration 2's rows written twice
+    truncate(p, 2, rows_per_iteration=2)
+    assert [(int(r["iteration"]), r["view"]) for r in read_rows(p)] == [(1, "A"), (1, "B"), (2, "A"), (2, "B")]

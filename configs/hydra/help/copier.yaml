@@ -20,7 +20,8 @@ footer: |
 template: |
   ${hydra.help.header}
   == Config groups (group=option) ==
-  $APP_CONFIG_GROUPShydra/launcher: basic, joblib, submitit_local, submitit_slurm, ray (after make install-ray)
+  $APP_CONFIG_GROUPS
+  hydra/launcher: basic, joblib, submitit_local, submitit_slurm, ray (after make install-ray)
 
   == Main keys (key=value) ==
   method=copier|single|union|full    CoPiEr, or a baseline of the paper
