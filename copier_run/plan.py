@@ -6,6 +6,8 @@ each problem is a :class:`ConfigError` naming the key and the value.
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import os
 from dataclasses import dataclass
@@ -123,6 +125,16 @@ def explicit_learner_keys(overrides: list[str]) -> set[str]:
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def env_spaces(env_id: str, kwargs_json: str) -> tuple[gym.spaces.Box, gym.Space]:
+    """The spaces of one env built, reset and stepped from ``env.id`` and ``env.kwargs`` (once per
+    process: checking the 60 jobs of a sweep builds each env once)."""
+    env = check_env_id(env_id, json.loads(kwargs_json))
+    spaces = env.observation_space, env.action_space
+    env.close()
+    return spaces
+
+
 def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
     """Check ``cfg`` and plan its run; ``overrides`` are the command line's (for precedence)."""
     method = cfg.method.value
@@ -141,9 +153,7 @@ def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
 
     if OmegaConf.is_missing(cfg.env, "id"):
         raise ConfigError("env.id", "???", "is required: name a gymnasium id, e.g. env=gym env.id=Pendulum-v1")
-    env = check_env_id(cfg.env.id, OmegaConf.to_container(cfg.env.kwargs))
-    obs_space, action_space = env.observation_space, env.action_space
-    env.close()
+    obs_space, action_space = env_spaces(cfg.env.id, json.dumps(OmegaConf.to_container(cfg.env.kwargs), sort_keys=True))
     n = obs_space.shape[0]
     split = cfg.env.default_views if cfg.views.split == "default" else cfg.views.split
     if cfg.views.split == "default" and split not in SPLITS:

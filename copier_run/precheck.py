@@ -102,6 +102,10 @@ def check_command_line(configs: str, args: list[str]) -> str | None:
     from hydra._internal.utils import get_args_parser  # Hydra's own argument parser
 
     parsed = get_args_parser().parse_args(args)  # a bad flag: argparse's usage line, exit 2
+    modes = [f for f, on in (("--run", parsed.run), ("--multirun", parsed.multirun), ("--cfg", parsed.cfg),
+                             ("--info", parsed.info), ("--shell-completion", parsed.shell_completion)) if on]
+    if len(modes) > 1:  # Hydra raises a ValueError with a traceback for this
+        return f"{' and '.join(modes)}: give only one of --run, --multirun, --cfg, --info, --shell-completion"
     if any(getattr(parsed, f, None) for f in NO_JOB):
         return None
     parser = OverridesParser.create()
