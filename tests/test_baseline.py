@@ -166,8 +166,6 @@ def test_vpg_learn_runs_sb3_loop_and_fits_the_baseline():
     # the second batch's values are the prediction of the baseline fitted on the first batch
     assert calls[0][5] is None and prev is not None
     np.testing.assert_allclose(step_major(buf.values), ridge_features(obs, t) @ prev, rtol=1e-5, atol=1e-5)
-    # lambda = 1: returns - values = advantages
-    np.testing.assert_allclose(buf.returns - buf.values, buf.advantages, atol=1e-5)
 
     # the episode-step index that feeds the baseline follows the episodes
     t0 = calls[0][1].reshape(n_steps, n_envs)

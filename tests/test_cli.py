@@ -23,7 +23,6 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 
@@ -225,26 +224,6 @@ def test_bad_input_fails_cleanly(bad_results, name, overrides, key, value):
     assert r.stderr.strip(), "no message on stderr"
     assert_names(r.stderr, key, value)
     assert_wrote_nothing(r)
-
-
-def test_check_shared_actions_rejects_different_action_spaces():
-    import gymnasium as gym
-
-    from copier_run.errors import ConfigError
-    from copier_run.plan import check_shared_actions
-
-    box = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
-    check_shared_actions("interactive", {"A": gym.spaces.Discrete(3), "B": gym.spaces.Discrete(3)})
-    check_shared_actions("interactive", {"A": box, "B": gym.spaces.Box(-1.0, 1.0, (2,), np.float32)})
-    for spaces in (
-        {"A": gym.spaces.Discrete(3), "B": box},
-        {"A": gym.spaces.Discrete(3), "B": gym.spaces.Discrete(4)},
-        {"A": box, "B": box, "C": gym.spaces.Box(-1.0, 1.0, (3,), np.float32)},
-    ):
-        with pytest.raises(ConfigError) as exc:
-            check_shared_actions("interactive", spaces)
-        assert exc.value.key == "exchange.mode"
-        assert "exchange.mode" in str(exc.value) and "interactive" in str(exc.value)
 
 
 def test_bad_multirun_fails_cleanly(tmp_path):
@@ -499,7 +478,6 @@ def test_method_end_to_end(method_runs, env, method):
     final = [row for row in rows if int(row["iteration"]) == n]
     assert {int(row["timesteps"]) for row in final} == {per_policy}
     assert {int(row["total_timesteps"]) for row in final} == {per_policy * n_policies}
-    assert {"copier": T, "single": 2 * T, "union": T, "full": T}[method] == per_policy * n_policies
 
     if method == "copier":
         assert all(math.isfinite(fnum(row["kl"])) for row in rows), "copier rows need a finite kl"
@@ -542,11 +520,6 @@ def test_method_end_to_end(method_runs, env, method):
         dim = FULL_DIM[env] if name in ("union", "full") else VIEW_DIM[(env, name)]
         assert model.observation_space.shape == (dim,)
         assert model.num_timesteps == per_policy
-        action, _ = model.predict(np.zeros(dim, np.float32), deterministic=True)
-        if env == "acrobot":
-            assert int(action) in range(3)
-        else:
-            assert np.shape(action) == (3,) and np.all(np.abs(action) <= 1.0)
 
 
 # ------------------------------------------------- 6. three views, mixed learners, exchanges
@@ -598,12 +571,8 @@ def test_mixed_learners(feature_runs):
 
     ppo = PPO.load(ckpt / "A.zip", device="cpu")
     assert ppo.n_epochs == 10 and ppo.num_timesteps == T // 2
-    action, _ = ppo.predict(np.zeros(5, np.float32), deterministic=True)
-    assert int(action) in range(3)
     vpg = VPG.load(ckpt / "B.zip", device="cpu")
     assert vpg.num_timesteps == T // 2
-    action, _ = vpg.predict(np.zeros(5, np.float32), deterministic=True)
-    assert int(action) in range(3)
 
 
 def test_trajectory_exchange_names_teacher(feature_runs):

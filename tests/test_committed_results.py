@@ -3,11 +3,14 @@ committed tables and figures are exactly what the scripts make from those CSVs."
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS, TABLES, FIGURES = ROOT / "results" / "control", ROOT / "results" / "tables", ROOT / "results" / "figures"
@@ -42,3 +45,56 @@ def test_committed_figures_regenerate_byte_for_byte(tmp_path):
     regenerate("control_figure.py", tmp_path)
     for name in ("control.png", "control.pdf"):
         assert (tmp_path / name).read_bytes() == (FIGURES / name).read_bytes(), name
+
+
+# ------------------------------------------------------------- the committed runs still reproduce
+
+#: where the committed runs are read from (an override, e.g. a fresh reproduction elsewhere)
+COMMITTED = Path(os.environ.get("COPIER_COMMITTED_RESULTS", str(RESULTS)))
+#: iterations re-run per env: 25 is the first evaluation (eval_every=25 in experiment=control_table),
+#: so training, diagnostics AND evaluation columns of rows 1..25 are compared
+RERUN = {"acrobot": ("first_second", 25), "swimmer": ("odd_even", 25), "hopper": ("odd_even", 25)}
+
+
+class _Stop(Exception):
+    """Raised in place of the checkpoint at the last re-run iteration: rows 1..N are on disk then."""
+
+
+@pytest.mark.parametrize("env", sorted(RERUN))
+def test_committed_run_reproduces_its_first_iterations(env, tmp_path, monkeypatch):
+    from omegaconf import OmegaConf
+
+    from copier_run import checkpoint, runner
+    from copier_run.config import RunConfig
+    from copier_run.plan import make_plan
+    from copier_run.records import read_rows
+
+    views, n = RERUN[env]
+    stem = COMMITTED / env / views / "copier" / "seed_0"
+    assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
+    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    assert cfg.eval_every == 25 and n % cfg.eval_every == 0
+    # runtime keys only: where the rows go, silence, and a checkpoint (never written) at iteration n
+    cfg.results_dir, cfg.quiet, cfg.checkpoint_every, cfg.overwrite = str(tmp_path), True, n, False
+    plan = make_plan(cfg)
+    assert plan.iterations > n
+
+    def save(root, iteration, *args, **kwargs):
+        if iteration == n:
+            raise _Stop
+        raise AssertionError(f"checkpoint at iteration {iteration}, expected only {n}")
+
+    monkeypatch.setattr(checkpoint, "save", save)
+    with pytest.raises(_Stop):
+        runner.run(plan)
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+    new = read_rows(plan.paths.csv)
+    old = [r for r in read_rows(stem.with_suffix(".csv")) if int(r["iteration"]) <= n]
+    assert len(new) == len(old) == 2 * n
+    evaluated = [r for r in old if r["return_mean"] != "nan"]
+    assert [int(r["iteration"]) for r in evaluated] == [n, n], "no evaluated row among those compared"
+    for a, b in zip(strip(new), strip(old)):
+        assert a == b, {k: (a[k], b[k]) for k in a if a[k] != b[k]}

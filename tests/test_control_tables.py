@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
 
 from copier_run.records import COLUMNS, CsvLog, truncate, write_json
 
@@ -152,12 +151,16 @@ def md_row(md: str, label: str, table_index: int = 0) -> list[str]:
     return [c.strip() for c in hits[table_index].strip("|").split("|")][1:]
 
 
-def bootstrap_ci(x: list[float]) -> tuple[float, float]:
-    ci = stats.bootstrap(
-        (np.asarray(x),), lambda s, axis: stats.trim_mean(s, 0.25, axis=axis), n_resamples=9999, vectorized=True,
-        confidence_level=0.95, method="percentile", rng=np.random.default_rng(0),
-    ).confidence_interval
-    return float(ci.low), float(ci.high)
+def iqm5(x) -> float:
+    """Interquartile mean of 5 values by hand: a quarter of 5 trims one value from each end."""
+    assert len(x) == 5
+    return statistics.mean(sorted(x)[1:4])
+
+
+def exact_bootstrap_iqms(x: list[float]) -> np.ndarray:
+    """The IQM of every one of the 5^5 = 3125 equally likely resamples of x (brute force)."""
+    idx = np.array(np.meshgrid(*[range(5)] * 5, indexing="ij")).reshape(5, -1).T
+    return np.sort(np.sort(np.asarray(x)[idx], axis=1)[:, 1:4].mean(axis=1))
 
 
 # ----------------------------------------------------------------------------------------- table
@@ -204,14 +207,19 @@ def test_iqm_and_bootstrap_ci(table, complete, tmp_path):
         for env in ENVS:
             x = [final_return(env, method, view, s) for s in SEEDS]
             c = cell(d, label, env)
-            assert c["iqm"] == pytest.approx(stats.trim_mean(x, 0.25), abs=1e-6)
+            assert c["iqm"] == pytest.approx(iqm5(x), abs=1e-6)
             assert c["iqm"] != pytest.approx(c["mean"], abs=1e-3)  # the skewed spread: not the mean
-            lo, hi = bootstrap_ci(x)
-            assert c["ci_low"] == pytest.approx(lo, abs=1e-6) and c["ci_high"] == pytest.approx(hi, abs=1e-6)
+            # the percentile interval of 9999 random resamples against the exact bootstrap
+            # distribution (all 3125 resamples): its 2.5% / 97.5% points must fall between the exact
+            # 1.5% and 3.5% (96.5% and 98.5%) quantiles; the Monte Carlo error of a 2.5% point's
+            # probability is sqrt(0.025 * 0.975 / 9999) = 0.0016, so +-1% is ~6 standard errors
+            exact = exact_bootstrap_iqms(x)
+            assert np.quantile(exact, 0.015) - 1e-9 <= c["ci_low"] <= np.quantile(exact, 0.035) + 1e-9, (label, env)
+            assert np.quantile(exact, 0.965) - 1e-9 <= c["ci_high"] <= np.quantile(exact, 0.985) + 1e-9, (label, env)
             assert c["ci_low"] < c["iqm"] < c["ci_high"]
     md = (out / "control.md").read_text(encoding="utf-8")
-    lo, hi = bootstrap_ci(HAND)
-    assert md_row(md, "A (CoPiEr)", 1)[0] == f"−85.67 [{lo:.2f}, {hi:.2f}]".replace("-", "−")
+    c = cell(d, "A (CoPiEr)", "acrobot")
+    assert md_row(md, "A (CoPiEr)", 1)[0] == f"−85.67 [{c['ci_low']:.2f}, {c['ci_high']:.2f}]".replace("-", "−")
 
 
 def test_final_kl_row(table, complete, tmp_path):
