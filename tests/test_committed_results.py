@@ -1,5 +1,8 @@
-"""The committed reproduction: results/control holds every run of the control table, and the
-committed tables and figures are exactly what the scripts make from those CSVs."""
+"""The committed reproduction: results/control holds every run of the control table, the
+committed tables and figures are exactly what the scripts make from those CSVs, and the code still
+makes those CSVs (the first 25 iterations of one run per env, re-run in-process, row for row).
+
+COPIER_COMMITTED_RESULTS=<folder> checks another reproduction's results/control instead."""
 
 from __future__ import annotations
 
