@@ -63,17 +63,6 @@ def _learner_for(cfg: DictConfig, view_name: str) -> tuple[str, DictConfig]:
     return (key, own) if own is not None else ("learner", cfg.learner)
 
 
-def check_shared_actions(mode: str, spaces: dict[str, gym.Space]) -> None:
-    """Interactive exchange compares action distributions, so every view must act in one space."""
-    items = list(spaces.items())
-    for name, space in items[1:]:
-        if space != items[0][1]:
-            raise ConfigError(
-                "exchange.mode", mode,
-                f"needs a shared action space, but view {items[0][0]} acts in {items[0][1]} and view {name} in {space}",
-            )
-
-
 #: the sane range of every integer key: beyond it a value is a typo, or overflows on the way
 INT_RANGES = {
     "seed": (0, 2**31 - 1),
@@ -206,8 +195,6 @@ def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
                 f"views train in lockstep: {bad} has a batch of {lb.n_steps} x {lb.n_envs} = {lb.n_steps * lb.n_envs} "
                 f"steps but {good} has {cfg[good].n_steps} x {cfg[good].n_envs} = {cfg[good].n_steps * cfg[good].n_envs}",
             )
-    if method == "copier" and cfg.exchange.mode.value == "interactive":
-        check_shared_actions("interactive", {v.name: action_space for v in views})
 
     env_name = ENV_NAMES.get(cfg.env.id, cfg.env.id)
     paths = RunPaths.at(cfg.results_dir, env_name, views_name, method, cfg.seed)

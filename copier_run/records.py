@@ -36,7 +36,7 @@ COLUMNS = [
     "teacher",  # trajectory exchange: the view that handed over demonstrations ('' if none)
     "entropy",  # mean policy entropy on the visited states
     "agreement",  # share of visited states where the view's and its partner's greedy actions agree
-    "theorem2_bound",  # Theorem 2's bound on the view's error rate (NaN if some zeta_i <= 0)
+    "theorem2_bound",  # Theorem 2's bound on the view's error rate (NaN where vacuous: some zeta_i <= 0 or b_i > 1)
     "wall_time_s",  # seconds since the run (or its first launch) started
 ]
 

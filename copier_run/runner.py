@@ -235,7 +235,8 @@ def train(plan: Plan, decision: Decision) -> str:
         it = last_ckpt = start
         try:
             agents = build_agents(plan)
-            timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "aux_loss": 0.0, "evaluation": 0.0, "checkpoint": 0.0}
+            timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "aux_loss": 0.0, "diagnostics": 0.0,
+                      "evaluation": 0.0, "checkpoint": 0.0}
             eval_steps = 0
             if decision.ckpt is not None:
                 saved = checkpoint.load(decision.ckpt, agents)
@@ -335,7 +336,7 @@ def iteration(plan: Plan, agents: list[Agent], it: int, timing: dict) -> tuple[l
     # states they visited in this iteration, so the last row's KL is the final policies' KL.
     tick = time.perf_counter()
     diag = view_diagnostics(plan, sides)
-    timing["exchange"] += time.perf_counter() - tick
+    timing["diagnostics"] = timing.get("diagnostics", 0.0) + time.perf_counter() - tick
 
     tick = time.perf_counter()
     evaluated = it % cfg.eval_every == 0 or it == plan.iterations

@@ -187,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
         if (env, "copier") in shares:
             timing, total = shares[(env, "copier")]
             parts = {"rollouts": timing["rollout"] + timing["buffer"], "exchange + aux loss": timing["exchange"] + timing["aux_loss"],
-                     "update": timing["update"], "evaluation": timing["evaluation"], "checkpoints": timing["checkpoint"]}
+                     "update": timing["update"], "diagnostics": timing.get("diagnostics", 0.0),
+                     "evaluation": timing["evaluation"], "checkpoints": timing["checkpoint"]}
             print(f"{env:8s} copier wall time: " + ", ".join(f"{k} {100 * v / total:.0f}%" for k, v in parts.items()))
     if memory:
         print(f"hopper copier peak RSS: 50k {memory['rss_50k_mb']} MB, 512k {memory['rss_512k_mb']} MB (ratio {memory['ratio']})")
