@@ -48,10 +48,18 @@ class LoggerKind(str, Enum):
     tensorboard = "tensorboard"  # also <stem>.tb/: SB3's train/* scalars and copier/<column> (tblog.py)
 
 
+class Family(str, Enum):
+    """The experiment family an env group selects; each has its own schema, views and learners."""
+
+    control = "control"  # gymnasium tasks; views are coordinate subsets (Algorithm 1, 3-5)
+    mvc = "mvc"  # minimum vertex cover: a graph view and an ILP view (Algorithm 2)
+
+
 @dataclass
 class EnvConfig:
     """A gymnasium environment with a Box observation: the full state that views project."""
 
+    family: Family = Family.control
     id: str = MISSING  # a gymnasium id; required (env=gym env.id=...)
     #: the split used when ``views=default``: first_second, odd_even, full or thirds
     default_views: str = "first_second"
@@ -62,6 +70,65 @@ class EnvConfig:
     learner: "LearnerOverrides" = field(default_factory=lambda: LearnerOverrides())
     #: keyword arguments for ``gymnasium.make``
     kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class MvcSplitSizes:
+    """Instances per split (the paper's, per scale): labelled + unlabelled = 75 training graphs."""
+
+    labelled: int = 15
+    unlabelled: int = 60
+    validation: int = 30
+    test: int = 45
+
+
+@dataclass
+class MvcEnvConfig:
+    """Minimum vertex cover on Erdos-Renyi graphs (p = 0.15), generated from ``instance_seed``."""
+
+    family: Family = Family.mvc
+    scale: str = "100-200"  # vertices per graph: 100-200, 200-300, 300-400 or 400-500
+    edge_p: float = 0.15
+    node_budget: int = 100  # branch-and-bound nodes per ILP solve (original code: 100 .. 400)
+    instance_seed: int = 0  # the graphs do not change with the run's seed
+    sizes: MvcSplitSizes = field(default_factory=MvcSplitSizes)
+    rounds: int = 4  # co-training rounds; round r adds unlabelled batch r
+    label_time_limit: float = 60.0  # SCIP seconds per labelled graph (the paper: Gurobi, 1 hour)
+    best_time_limit: float = 120.0  # SCIP seconds per test graph for its best-known objective
+    data_dir: str = "data/mvc"  # the graph and label cache (plain files)
+    lam: float = 1.0  # weight of the demonstrations' loss (top-level ``lam`` refers to it)
+
+
+@dataclass
+class S2VConfig:
+    """The graph view: S2V-DQN (Khalil et al. 2017) with demonstrations (DQfD)."""
+
+    embed_dim: int = 64
+    rounds: int = 5  # structure2vec message-passing rounds T
+    learning_rate: float = 1e-4
+    batch_size: int = 64
+    n_step: int = 5
+    target_every: int = 1000
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_steps: int = 20_000
+    margin: float = 0.8  # DQfD large-margin loss
+    demo_c: float = 0.2  # demonstration weight c / (1 + k * decay) in round k
+    demo_decay: float = 0.05
+    steps_per_round: int = 2000  # DQN steps per co-training round
+    bc_epochs: int = 20  # behaviour-cloning pretraining on the labelled covers
+
+
+@dataclass
+class RankNetConfig:
+    """The ILP view: learned SCIP node selection (He, Daume, Eisner 2014), RankNet + DAgger."""
+
+    hidden: list[int] = field(default_factory=lambda: [64, 64, 64])  # the original code; the paper: 2 layers
+    learning_rate: float = 1e-3
+    epochs: int = 50
+    patience: int = 5  # early stopping on the validation graphs' pairs
+    beta: float = 0.3  # DAgger: probability of the oracle's choice after the first pass
+    passes: int = 2  # DAgger passes per round
 
 
 @dataclass
@@ -112,10 +179,16 @@ LearnerOverrides = make_dataclass(
 LearnerOverrides.__module__ = __name__  # so that its string annotations resolve in this module
 
 
+class ExchangeTo(str, Enum):
+    worse = "worse"  # Algorithm 2: the better view's solution teaches the worse view
+    both = "both"  # the original code: the better solution joins both views' demonstrations
+
+
 @dataclass
 class ExchangeConfig:
     mode: ExchangeMode = ExchangeMode.interactive
     loss: AuxLoss = AuxLoss.kl
+    to: ExchangeTo = ExchangeTo.worse  # combinatorial families only
 
 
 @dataclass
@@ -129,11 +202,14 @@ class DiagnosticsConfig:
 
 @dataclass
 class RunConfig:
-    env: EnvConfig = field(default_factory=EnvConfig)
+    #: typed by its group option's schema (control_schema or mvc_schema, in configs/env/*.yaml)
+    env: Any = MISSING
     views: ViewsConfig = field(default_factory=ViewsConfig)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
     learner_a: Optional[LearnerConfig] = None
     learner_b: Optional[LearnerConfig] = None
+    graph_learner: Optional[S2VConfig] = None  # env=mvc: the graph view's learner
+    ilp_learner: Optional[RankNetConfig] = None  # env=mvc: the ILP view's learner
     exchange: ExchangeConfig = field(default_factory=ExchangeConfig)
     diagnostics: DiagnosticsConfig = field(default_factory=DiagnosticsConfig)
     method: Method = Method.copier
@@ -176,6 +252,8 @@ def unknown_keys(cfg: Any, schema: type = None, prefix: str = "") -> list[str]:
     """
     schema = schema or RunConfig
     known = _schema_fields(schema)
+    if schema is RunConfig and "env" in cfg and cfg.env is not None:
+        known["env"] = ENV_SCHEMAS[family_of(cfg)]
     out = []
     for key in cfg.keys() if hasattr(cfg, "keys") else []:
         name = f"{prefix}{key}"
@@ -200,8 +278,27 @@ def bool_keys(schema: type = None, prefix: str = "") -> set[str]:
     return out
 
 
+#: each family's env schema
+ENV_SCHEMAS = {Family.control.value: EnvConfig, Family.mvc.value: MvcEnvConfig}
+#: top-level keys and groups that belong to one family only (refused in the others)
+FAMILY_KEYS = {
+    Family.control.value: ("views", "learner", "learner_a", "learner_b", "lam_schedule", "lam_final", "total_timesteps",
+                           "eval_episodes", "eval_every", "eval_deterministic", "diagnostics", "exchange.mode",
+                           "exchange.loss", "logger"),
+    Family.mvc.value: ("graph_learner", "ilp_learner", "exchange.to"),
+}
+
+
+def family_of(cfg: Any) -> str:
+    """The experiment family of a composed (or reloaded) config; control runs before families existed."""
+    fam = cfg.env.get("family", Family.control) if hasattr(cfg.env, "get") else Family.control
+    return fam.value if isinstance(fam, Enum) else str(fam)
+
+
 def register() -> None:
-    """Make the schema known to Hydra; ``configs/config.yaml`` names it in its defaults."""
+    """Make the schemas known to Hydra; ``configs/config.yaml`` names the root one in its defaults."""
     cs = ConfigStore.instance()
-    # One schema for the whole tree: every group file merges into a typed node of RunConfig.
+    # The root schema types every key but ``env``; each env group file names its family's schema.
     cs.store(name="run_schema", node=RunConfig)
+    cs.store(group="env", name="control_schema", node=EnvConfig)
+    cs.store(group="env", name="mvc_schema", node=MvcEnvConfig)

@@ -20,7 +20,7 @@ from copier_run import learners
 from copier_run.envs import check_env_id
 from copier_run.errors import ConfigError
 from copier_run.records import RunPaths
-from copier_run.config import unknown_keys
+from copier_run.config import FAMILY_KEYS, Family, family_of, unknown_keys
 from copier_run.views import SPLITS, View, make_views
 
 #: results folder names of the paper's environments; any other id is used as it is
@@ -124,12 +124,29 @@ def env_spaces(env_id: str, kwargs_json: str) -> tuple[gym.spaces.Box, gym.Space
     return spaces
 
 
+def check_family_keys(cfg: DictConfig, overrides) -> None:
+    """A key or group of another experiment family, given on the command line, is refused."""
+    fam = family_of(cfg)
+    env_choice = next((o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0] == "env"), None)
+    here = f"env={env_choice}" if env_choice else f"the {fam} family"
+    for o in overrides:
+        key = o.split("=", 1)[0].lstrip("+~")
+        for other, keys in FAMILY_KEYS.items():
+            if other != fam and any(key == k or key.startswith(k + ".") for k in keys):
+                raise ConfigError(key, o.split("=", 1)[1] if "=" in o else None,
+                                  f"does not apply to {here} (it belongs to the {other} family)")
+    for key in FAMILY_KEYS[Family.mvc.value]:  # groups the mvc env file selects must stay unset elsewhere
+        if fam != Family.mvc.value and "." not in key and cfg.get(key) is not None:
+            raise ConfigError(key, None, f"does not apply to {here} (it belongs to the mvc family)")
+
+
 def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
     """Check ``cfg`` and plan its run; ``overrides`` are the command line's (for precedence)."""
     method = cfg.method.value
     unknown = unknown_keys(cfg)
     if unknown:
         raise ConfigError(unknown[0], OmegaConf.select(cfg, unknown[0]), "no such key in the config (with or without +)")
+    check_family_keys(cfg, overrides)
     for key, (lo, hi) in INT_RANGES.items():
         check_range(key, cfg[key], lo, hi)
     for key in ("lam", "lam_final", "env.lam"):

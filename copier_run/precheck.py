@@ -47,7 +47,22 @@ def composition_error(exc: Exception, overrides: list[str] = ()) -> str:
         key = missing.group(1)
         given = next((o for o in overrides if o.split("=", 1)[0].lstrip("+~") == key), key)
         return f"{given}: no such key in the config (with or without +)"
+    if "NoneType" in first:  # a key below a group that is not selected (learner_a.gamma, graph_learner.x)
+        for o in overrides:
+            key = o.split("=", 1)[0].lstrip("+~")
+            top = key.split(".")[0]
+            if "." in key and top in OPTIONAL_GROUPS:
+                return f"{o}: {OPTIONAL_GROUPS[top]}"
     return f"{first.rstrip('.')}: {why}" if why and why != first else first
+
+
+#: groups that are unset unless chosen, and what to say about a key below them
+OPTIONAL_GROUPS = {
+    "learner_a": "learner_a is not set: choose one first (learner_a=pg, ppo or a2c)",
+    "learner_b": "learner_b is not set: choose one first (learner_b=pg, ppo or a2c)",
+    "graph_learner": "does not apply here (graph_learner belongs to env=mvc)",
+    "ilp_learner": "does not apply here (ilp_learner belongs to env=mvc)",
+}
 
 
 def check_bools(overrides) -> str | None:

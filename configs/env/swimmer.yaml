@@ -1,4 +1,8 @@
 # MuJoCo Swimmer, continuous actions. Paper split: A drops the even indices, B the odd ones.
+defaults:
+  - control_schema   # copier_run/config.py EnvConfig
+  - _self_
+
 id: Swimmer-v5
 default_views: odd_even
 lam: 0.01
