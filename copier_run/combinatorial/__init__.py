@@ -1,0 +1,1 @@
+"""Combinatorial experiments (MVC, path planning): instances, solver views, node-selection learning."""

@@ -1,0 +1,282 @@
+"""Minimum vertex cover data: graphs, the ILP, solutions and their checks, solver baselines.
+
+Graphs follow the original code (joint-pyscripts/data-generator/mvc/probgen.py):
+Erdos-Renyi G(n, 0.15) with n drawn uniformly from the scale's [lo, hi], both ends
+inclusive. Each instance draws n and then networkx's seed from its own integer seed
+(`instances.instance_seed`), so a graph is a function of (set seed, split, index) only.
+
+Files: ``<name>.edgelist`` written by ``nx.write_edgelist(G, path, data=False)`` and read by
+``nx.read_edgelist(path, nodetype=int)``. The edgelist format drops isolated vertices (at
+p=0.15 and n>=100 they are rare: the expected number is n*0.85^(n-1), 1e-5 at n=100). That is harmless
+for vertex cover -- an isolated vertex is never in a minimum cover, and no edge needs it --
+so every function here takes the graph as read back (`read_graph`) and the two views see
+the same vertex set. Beside each graph may be ``<name>.label.json`` (`label_graphs`).
+
+Every solution counted anywhere passes through `check_cover`, a plain loop over the edges
+that does not depend on any solver.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import networkx as nx
+import numpy as np
+from pyscipopt import Model, quicksum
+
+from .instances import SplitSizes, atomic_write_text, make_instance_set
+
+# Vertex-count ranges per scale, [lo, hi] inclusive (the paper's four scales).
+SCALES = {"100-200": (100, 200), "200-300": (200, 300), "300-400": (300, 400), "400-500": (400, 500)}
+EDGE_PROB = 0.15
+# The paper, Section 6.2: 150 graphs per scale; 75 training = 15 labelled + 60 unlabelled,
+# 30 validation, 45 test.
+PAPER_SIZES = SplitSizes(labelled=15, unlabelled=60, validation=30, test=45)
+SUFFIX = ".edgelist"
+LABEL_SUFFIX = ".label.json"
+
+
+class InvalidSolution(ValueError):
+    """A claimed vertex cover that is not one: names the graph and the first fault."""
+
+
+# ---------------------------------------------------------------- graphs and files
+
+
+def make_graph(rng_seed: int, lo: int, hi: int, p: float = EDGE_PROB) -> nx.Graph:
+    """G(n, p) with n uniform in [lo, hi] (inclusive); n and the graph's seed come from rng_seed."""
+    rng = np.random.default_rng(rng_seed)
+    n = int(rng.integers(lo, hi + 1))
+    return nx.erdos_renyi_graph(n, p, seed=int(rng.integers(2**63)))
+
+
+def write_graph(G: nx.Graph, path: str | os.PathLike) -> None:
+    """Write G's edges (integer vertices) as an edgelist; isolated vertices are not kept."""
+    nx.write_edgelist(G, path, data=False)
+
+
+def read_graph(path: str | os.PathLike) -> nx.Graph:
+    """Read an edgelist written by `write_graph`; G.graph['name'] is the file name without suffix."""
+    path = Path(path)
+    G = nx.read_edgelist(path, nodetype=int)
+    G.graph["name"] = _graph_name(path)
+    return G
+
+
+def _graph_name(path: Path) -> str:
+    name = path.name
+    return name[: -len(SUFFIX)] if name.endswith(SUFFIX) else path.stem
+
+
+def make_mvc_instances(root: str | os.PathLike, scale: str, seed: int,
+                       sizes: SplitSizes = PAPER_SIZES) -> dict[str, list[Path]]:
+    """The MVC instance set of `scale` (a SCALES key) under `root`: {split: [.edgelist paths]}.
+    Cached as described in `instances.make_instance_set`."""
+    if scale not in SCALES:
+        raise ValueError(f"scale={scale!r}: must be one of {', '.join(SCALES)}")
+    lo, hi = SCALES[scale]
+    return make_instance_set(
+        root, sizes, lambda s: make_graph(s, lo, hi), write_graph, SUFFIX, seed,
+        tag=f"mvc erdos_renyi p={EDGE_PROB} n=[{lo},{hi}] networkx {nx.__version__}",
+    )
+
+
+# ---------------------------------------------------------------- checking
+
+
+def _name(G: nx.Graph) -> str:
+    return G.graph.get("name") or "<unnamed graph>"
+
+
+def check_cover(G: nx.Graph, cover: Iterable[int]) -> frozenset:
+    """Raise InvalidSolution unless `cover` is a vertex cover of G; return it as a frozenset.
+
+    Faults reported: not a collection, a vertex that is not in G (or a bool), a vertex listed
+    twice, an edge with neither endpoint in the cover (the first in G.edges() order).
+    """
+    if cover is None or isinstance(cover, (str, bytes)) or not isinstance(cover, Iterable):
+        raise InvalidSolution(f"graph {_name(G)}: cover {cover!r} is not a collection of vertices")
+    chosen = set()
+    for v in cover:
+        if isinstance(v, bool) or not G.has_node(v):
+            raise InvalidSolution(f"graph {_name(G)}: vertex {v!r} is not in the graph")
+        if v in chosen:
+            raise InvalidSolution(f"graph {_name(G)}: vertex {v!r} listed twice")
+        chosen.add(v)
+    for u, v in G.edges():
+        if u not in chosen and v not in chosen:
+            raise InvalidSolution(f"graph {_name(G)}: edge ({u}, {v}) is not covered")
+    return frozenset(chosen)
+
+
+# ---------------------------------------------------------------- the ILP view
+
+
+def var_name(v: int) -> str:
+    return f"x_{v}"
+
+
+def build_ilp(G: nx.Graph, seed: int = 0) -> tuple[Model, dict[int, object]]:
+    """min sum_v x_v s.t. x_u + x_v >= 1 for every edge (u, v), x binary named ``x_<v>``.
+
+    Returns (model, {vertex: variable}). Silent (display/verblevel 0), single-threaded LP,
+    `seed` sets randomization/randomseedshift. Variables are added in sorted vertex order so
+    the model does not depend on the order the edgelist was read in.
+    """
+    m = Model(f"mvc_{_name(G)}")
+    m.setParam("display/verblevel", 0)
+    m.setParam("lp/threads", 1)
+    m.setParam("parallel/maxnthreads", 1)
+    m.setParam("randomization/randomseedshift", int(seed))
+    x = {v: m.addVar(name=var_name(v), vtype="B", obj=1.0) for v in sorted(G.nodes())}
+    for u, v in sorted((min(e), max(e)) for e in G.edges()):
+        m.addCons(x[u] + x[v] >= 1, name=f"e_{u}_{v}")
+    m.setObjective(quicksum(x.values()), "minimize")
+    return m, x
+
+
+def cover_to_assignment(G: nx.Graph, cover: Iterable[int]) -> dict[str, float]:
+    """The ILP assignment of a (checked) cover: {``x_<v>``: 1.0 if v in cover else 0.0} over G's vertices."""
+    chosen = check_cover(G, cover)
+    return {var_name(v): 1.0 if v in chosen else 0.0 for v in G.nodes()}
+
+
+def assignment_to_cover(assignment: dict[str, float]) -> set[int]:
+    """The vertices whose variable ``x_<v>`` is > 0.5 (not checked: pass it to check_cover)."""
+    cover = set()
+    for name, value in assignment.items():
+        if not name.startswith("x_"):
+            raise ValueError(f"variable {name!r} is not an MVC vertex variable x_<v>")
+        if value > 0.5:
+            cover.add(int(name[2:]))
+    return cover
+
+
+# ---------------------------------------------------------------- baselines
+
+
+def two_approx(G: nx.Graph) -> frozenset:
+    """Both endpoints of a greedy maximal matching (edges in sorted order): a cover of size at
+    most 2 * optimum, since any cover holds one endpoint of each matched edge."""
+    chosen: set[int] = set()
+    for u, v in sorted((min(e), max(e)) for e in G.edges()):
+        if u not in chosen and v not in chosen:
+            chosen.update((u, v))
+    return check_cover(G, chosen)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """One solver run: cover None (and objective None) when no feasible solution was found."""
+
+    cover: frozenset | None
+    objective: int | None
+    nodes: int
+    seconds: float
+    gap: float  # SCIP's proved relative gap; inf without a solution; 0 when proved optimal
+    status: str  # SCIP's status: optimal, nodelimit, timelimit, ...
+
+
+def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | None = None,
+               seed: int = 0) -> Solution:
+    """Solve the ILP with SCIP's default settings (default node selection) under an optional
+    node budget (limits/nodes) and time limit (limits/time, seconds)."""
+    m, x = build_ilp(G, seed=seed)
+    if node_limit is not None:
+        if isinstance(node_limit, bool) or not isinstance(node_limit, int) or node_limit < 1:
+            raise ValueError(f"node_limit={node_limit!r}: must be a positive integer")
+        m.setParam("limits/nodes", node_limit)
+    if time_limit is not None:
+        if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
+            raise ValueError(f"time_limit={time_limit!r}: must be a positive number of seconds")
+        m.setParam("limits/time", float(time_limit))
+    m.optimize()
+    status, nodes, seconds = m.getStatus(), m.getNNodes(), m.getSolvingTime()
+    if m.getNSols() == 0:
+        return Solution(None, None, nodes, seconds, math.inf, status)
+    sol = m.getBestSol()
+    cover = check_cover(G, {v for v, var in x.items() if m.getSolVal(sol, var) > 0.5})
+    return Solution(cover, len(cover), nodes, seconds, float(m.getGap()), status)
+
+
+# ---------------------------------------------------------------- labels and solution files
+
+
+def label_path(graph_path: str | os.PathLike) -> Path:
+    """``<dir>/<name>.label.json`` beside ``<dir>/<name>.edgelist``."""
+    graph_path = Path(graph_path)
+    return graph_path.with_name(_graph_name(graph_path) + LABEL_SUFFIX)
+
+
+def label_graphs(paths: Sequence[str | os.PathLike], time_limit: float, seed: int = 0) -> list[Path]:
+    """Label each graph with SCIP's best cover within `time_limit` seconds; return the label paths.
+
+    Writes ``<name>.label.json`` = {graph, cover (sorted), objective, gap, seconds, status,
+    nodes, time_limit} atomically. A graph whose label exists is skipped after re-checking
+    that label (`read_label`), so a killed labelling resumes where it stopped. Used for the
+    labelled split (the paper's expert: Gurobi, 1 h) and for the test set's best-known
+    objectives with a longer limit. Raises RuntimeError if SCIP finds no cover in time.
+    """
+    out = []
+    for gp in map(Path, paths):
+        lp = label_path(gp)
+        G = read_graph(gp)
+        if lp.exists():
+            read_label(lp, G)
+        else:
+            s = solve_scip(G, time_limit=time_limit, seed=seed)
+            if s.cover is None:
+                raise RuntimeError(f"graph {_name(G)}: SCIP found no cover within {time_limit} s")
+            record = {"graph": _name(G), "cover": sorted(s.cover), "objective": s.objective,
+                      "gap": s.gap if math.isfinite(s.gap) else None, "seconds": s.seconds, "status": s.status, "nodes": s.nodes,
+                      "time_limit": time_limit}
+            atomic_write_text(lp, json.dumps(record) + "\n")
+        out.append(lp)
+    return out
+
+
+def _checked_record(path: Path, record: dict, G: nx.Graph) -> dict:
+    """Shared checks of a label or solution file: its graph, its cover, its objective."""
+    for key in ("graph", "cover", "objective"):
+        if key not in record:
+            raise InvalidSolution(f"{path}: no {key!r} key")
+    if G.graph.get("name") is not None and record["graph"] != G.graph["name"]:
+        raise InvalidSolution(f"{path}: is for graph {record['graph']!r}, not {G.graph['name']!r}")
+    if not isinstance(record["cover"], list):
+        raise InvalidSolution(f"{path}: cover is not a list")
+    cover = check_cover(G, record["cover"])
+    if record["objective"] != len(cover):
+        raise InvalidSolution(f"{path}: objective {record['objective']!r} but the cover has {len(cover)} vertices")
+    return record
+
+
+def read_label(path: str | os.PathLike, G: nx.Graph | None = None) -> dict:
+    """Read a label file and re-check its cover against its graph (read from beside the label
+    unless G is given). Raises InvalidSolution if the cover or objective is wrong."""
+    path = Path(path)
+    record = json.loads(path.read_text())
+    if G is None:
+        G = read_graph(path.with_name(str(record.get("graph")) + SUFFIX))
+    return _checked_record(path, record, G)
+
+
+def write_solution(path: str | os.PathLike, graph_name: str, method: str, G: nx.Graph,
+                   cover: Iterable[int]) -> None:
+    """Check `cover` on G, then write {graph, method, cover (sorted), objective} atomically.
+    Nothing is written if the check fails."""
+    if G.graph.get("name") is not None and graph_name != G.graph["name"]:
+        raise InvalidSolution(f"solution named for graph {graph_name!r} but given graph {G.graph['name']!r}")
+    chosen = check_cover(G, cover)
+    record = {"graph": graph_name, "method": method, "cover": sorted(chosen), "objective": len(chosen)}
+    atomic_write_text(path, json.dumps(record) + "\n")
+
+
+def read_solution(path: str | os.PathLike, G: nx.Graph) -> dict:
+    """Read a solution file written by `write_solution` and re-check it against G."""
+    path = Path(path)
+    return _checked_record(path, json.loads(path.read_text()), G)
