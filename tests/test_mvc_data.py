@@ -65,6 +65,8 @@ def test_names_and_layout(tmp_path):
     }
     assert (tmp_path / "instances.json").exists()
     assert not [p for p in tmp_path.rglob(".*")]  # no temporary file left behind
+    with pytest.raises(ValueError, match="scale"):
+        mvc.make_mvc_instances(tmp_path / "x", "100-300", seed=0, sizes=SMALL)
 
 
 def test_instance_unchanged_when_a_split_grows(tmp_path):
@@ -266,6 +268,17 @@ def test_scip_and_two_approx_against_brute_force(seed):
     a = mvc.two_approx(G)
     mvc.check_cover(G, a)
     assert opt <= len(a) <= 2 * opt
+
+
+def test_two_approx_by_hand():
+    # path 0-1-2-3-4, edges in sorted order: take (0,1), skip (1,2), take (2,3), skip (3,4)
+    assert mvc.two_approx(nx.path_graph(5)) == {0, 1, 2, 3}
+    # star K1,5: take (0,1); every other edge touches 0
+    assert mvc.two_approx(nx.star_graph(5)) == {0, 1}
+    # on any graph the cover is the vertex set of a matching: it induces a perfect matching
+    G = nx.gnp_random_graph(40, 0.15, seed=9)
+    a = mvc.two_approx(G)
+    assert 2 * len(nx.max_weight_matching(G.subgraph(a), maxcardinality=True)) == len(a)
 
 
 def test_two_approx_deterministic_and_tight_on_a_matching():

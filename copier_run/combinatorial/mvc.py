@@ -82,8 +82,10 @@ def make_mvc_instances(root: str | os.PathLike, scale: str, seed: int,
     lo, hi = SCALES[scale]
     return make_instance_set(
         root, sizes, lambda s: make_graph(s, lo, hi), write_graph, SUFFIX, seed,
-        tag=f"mvc erdos_renyi p={EDGE_PROB} n=[{lo},{hi}] networkx {nx.__version__}",
+        tag=f"mvc erdos_renyi p={EDGE_PROB} n=[{lo},{hi}]",
     )
+    # networkx's version is not in the tag: files once written are the instances, and an
+    # upgrade should not orphan their labels (only a regenerated missing file could differ).
 
 
 # ---------------------------------------------------------------- checking
@@ -192,7 +194,8 @@ def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | N
             raise ValueError(f"node_limit={node_limit!r}: must be a positive integer")
         m.setParam("limits/nodes", node_limit)
     if time_limit is not None:
-        if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
+        if (isinstance(time_limit, bool) or not isinstance(time_limit, (int, float))
+                or not math.isfinite(time_limit) or time_limit <= 0):
             raise ValueError(f"time_limit={time_limit!r}: must be a positive number of seconds")
         m.setParam("limits/time", float(time_limit))
     m.optimize()
