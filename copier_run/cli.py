@@ -29,7 +29,12 @@ def main(cfg: DictConfig) -> str:
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN
     try:
-        return run(make_plan(cfg, list(hc.overrides.task)), multirun=multirun)
+        plan = make_plan(cfg, list(hc.overrides.task))
+        if getattr(plan, "family", "control") == "mvc":
+            from copier_run.combinatorial.mvc_run import run as run_mvc
+
+            return run_mvc(plan, multirun=multirun)
+        return run(plan, multirun=multirun)
     except RunError as exc:
         if multirun:  # one job's problem: say it, and let the sweep's other jobs run
             print(f"copier-run: error: {exc}", file=sys.stderr, flush=True)

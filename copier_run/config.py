@@ -23,6 +23,9 @@ class Method(str, Enum):
     single = "single"  # one policy per view, each alone on the whole budget: "A (PG)", "B (PG)"
     union = "union"  # one policy on data from every view, missing coordinates zeroed: "A (All)"
     full = "full"  # one policy on the unsplit state: "A + B"
+    retrospective = "retrospective"  # env=mvc: the ILP view imitating its own best solutions
+    scip = "scip"  # env=mvc: SCIP's default node selection at the same node budget
+    approx = "approx"  # env=mvc: the 2-approximation (a floor)
 
 
 class ExchangeMode(str, Enum):

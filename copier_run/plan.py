@@ -23,6 +23,7 @@ from copier_run.records import RunPaths
 from copier_run.config import FAMILY_KEYS, Family, family_of, unknown_keys
 from copier_run.views import SPLITS, View, make_views
 
+CONTROL_METHODS = ("copier", "single", "union", "full")
 #: results folder names of the paper's environments; any other id is used as it is
 ENV_NAMES = {"Acrobot-v1": "acrobot", "Swimmer-v5": "swimmer", "Hopper-v5": "hopper"}
 
@@ -147,6 +148,15 @@ def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
     if unknown:
         raise ConfigError(unknown[0], OmegaConf.select(cfg, unknown[0]), "no such key in the config (with or without +)")
     check_family_keys(cfg, overrides)
+    for key in ("seed", "torch_threads"):
+        check_range(key, cfg[key], *INT_RANGES[key])
+    if family_of(cfg) == Family.mvc.value:
+        check_results_dir(cfg.results_dir)
+        from copier_run.combinatorial.mvc_run import make_mvc_plan
+
+        return make_mvc_plan(cfg)
+    if method not in CONTROL_METHODS:
+        raise ConfigError("method", method, f"does not apply to a control env; choose one of {', '.join(CONTROL_METHODS)}")
     for key, (lo, hi) in INT_RANGES.items():
         check_range(key, cfg[key], lo, hi)
     for key in ("lam", "lam_final", "env.lam"):

@@ -45,7 +45,7 @@ class FakeView:
     def solve(self, inst):
         return r(self.name, self.objectives[inst], inst)
 
-    def learn(self, demos, k):
+    def learn(self, demos, k, instances):
         self.learned.append((k, [(inst, d.method, d.objective) for inst, d in demos]))
 
 
@@ -57,5 +57,7 @@ def test_round_collects_demonstrations_per_view_then_learns_once():
     assert a.learned == [(2, [("g2", "ilp", 18)])]  # the graph view was worse on g2 only
     assert b.learned == [(2, [("g1", "graph", 10)])]  # g3 is a tie: nothing
     c, d = FakeView("graph", {"g1": 1}), FakeView("ilp", {"g1": 2})
-    cotrain_round([c, d], ["g1"], k=0, solve=lambda v, i: v.solve(i), exchange_on=False)
+    cotrain_round([c, d], ["g1"], k=0, solve=lambda v, i: v.solve(i), teach="none")
     assert c.learned == [(0, [])] and d.learned == [(0, [])]
+    cotrain_round([c, d], ["g1"], k=1, solve=lambda v, i: v.solve(i), teach="self")
+    assert c.learned[-1] == (1, [("g1", "graph", 1)]) and d.learned[-1] == (1, [("g1", "ilp", 2)])

@@ -40,7 +40,7 @@ class View(Protocol):
 
     def solve(self, instance) -> Result: ...
 
-    def learn(self, demos: list[tuple[Any, Result]], k: int) -> None: ...
+    def learn(self, demos: list[tuple[Any, Result]], k: int, instances: list) -> None: ...
 
 
 def better(a: Result, b: Result, sense: str = "min") -> int:
@@ -93,23 +93,29 @@ def cotrain_round(
     solve: Callable[[View, Any], Result],
     to: str = "worse",
     sense: str = "min",
-    exchange_on: bool = True,
+    teach: str = "cotrain",
 ) -> list[Result]:
-    """One round of co-training on ``instances``; returns every view's result on each instance.
+    """One round on ``instances``; returns every view's result on each instance.
 
-    ``solve(view, instance)`` is how a view's solution is obtained (``solve_or_load`` reads it from
-    disk when this round already solved it). With ``exchange_on`` False the views only solve
-    (the single-view baselines' rounds, where each view learns from its own results only if its
-    ``learn`` says so).
+    ``solve(view, instance)`` is how a view's solution is obtained (the runner reads it from disk
+    when this round already solved it). ``teach``: ``cotrain`` (Algorithm 2: demonstrations from
+    the better view), ``self`` (each view imitates its own solutions: retrospective imitation) or
+    ``none`` (the single-view baselines). Every view then learns once, from its demonstrations and
+    the round's instances (an RL view trains on them).
     """
     demos: dict[str, list] = {v.name: [] for v in views}
     out = []
     for inst in instances:
         results = {v.name: solve(v, inst) for v in views}
         out += results.values()
-        if exchange_on:
-            for name, demo in exchange(results, to, sense).items():
-                demos[name].append((inst, demo))
+        if teach == "cotrain":
+            pairs = exchange(results, to, sense).items()
+        elif teach == "self":
+            pairs = [(name, r) for name, r in results.items() if r.feasible]
+        else:
+            pairs = []
+        for name, demo in pairs:
+            demos[name].append((inst, demo))
     for v in views:
-        v.learn(demos[v.name], k)
+        v.learn(demos[v.name], k, list(instances))
     return out

@@ -32,7 +32,8 @@ from pyscipopt import Model, quicksum
 from .instances import SplitSizes, atomic_write_text, make_instance_set
 
 # Vertex-count ranges per scale, [lo, hi] inclusive (the paper's four scales).
-SCALES = {"100-200": (100, 200), "200-300": (200, 300), "300-400": (300, 400), "400-500": (400, 500)}
+#: the paper's four scales, and a small one for experiment=mvc_smoke (not a scale of the paper)
+SCALES = {"20-40": (20, 40), "100-200": (100, 200), "200-300": (200, 300), "300-400": (300, 400), "400-500": (400, 500)}
 EDGE_PROB = 0.15
 # The paper, Section 6.2: 150 graphs per scale; 75 training = 15 labelled + 60 unlabelled,
 # 30 validation, 45 test.

@@ -1,0 +1,143 @@
+"""The two views of minimum vertex cover, as Algorithm 2 sees them (``solve`` and ``learn``).
+
+- ``GraphView``: S2V-DQN on the graph (``s2v.S2VLearner``), pretrained by behaviour cloning on the
+  labelled covers; a demonstration cover becomes demonstration transitions (DQfD) in the order
+  ``s2v.demonstration_order`` gives (most uncovered edges first), weighted c / (1 + k decay).
+- ``IlpView``: SCIP on the ILP min sum x_v, x_u + x_v >= 1, with a learned node selector
+  (``nodesel``: RankNet + DAgger); a demonstration cover becomes the oracle's target assignment.
+
+Every solution is checked by ``mvc.check_cover`` (code independent of both solvers) before it
+becomes a Result: an invalid cover raises, it is never a number.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import networkx as nx
+
+from copier_run.combinatorial import mvc, nodesel, ranknet, s2v
+from copier_run.combinatorial.cotrain import Result
+
+
+@dataclass(frozen=True)
+class Graph:
+    """One instance: its name, file and graph (as read back from the edgelist)."""
+
+    name: str
+    path: Path
+    G: nx.Graph
+
+    @classmethod
+    def read(cls, path: Path) -> "Graph":
+        return cls(Path(path).name.split(".")[0], Path(path), mvc.read_graph(path))
+
+
+def checked(inst: Graph, method: str, cover, nodes: int, seconds: float) -> Result:
+    if cover is None:
+        return Result(inst.name, method, None, None, nodes, seconds)
+    cover = mvc.check_cover(inst.G, cover)
+    return Result(inst.name, method, float(len(cover)), sorted(int(v) for v in cover), nodes, seconds)
+
+
+class GraphView:
+    name = "graph"
+
+    def __init__(self, cfg, seed: int, steps_per_round: int, bc_steps: int):
+        self.learner = s2v.S2VLearner(s2v.S2VConfig(
+            embed_dim=cfg.embed_dim, rounds=cfg.rounds, lr=cfg.learning_rate, batch_size=cfg.batch_size,
+            n_step=cfg.n_step, target_every=cfg.target_every, eps_start=cfg.eps_start, eps_end=cfg.eps_end,
+            eps_steps=cfg.eps_steps, margin=cfg.margin, demo_c=cfg.demo_c, demo_decay=cfg.demo_decay, seed=seed,
+        ))
+        self.steps_per_round, self.bc_steps = steps_per_round, bc_steps
+        self.graphs: list[nx.Graph] = []  # every graph seen in training (RL episodes draw from them)
+
+    def pretrain(self, labelled: list[tuple[Graph, list[int]]]) -> None:
+        for inst, cover in labelled:
+            self.learner.add_demonstrations(inst.G, cover)
+            self.graphs.append(inst.G)
+        if labelled and self.bc_steps:
+            self.learner.pretrain(self.bc_steps)
+
+    def solve(self, inst: Graph) -> Result:
+        tick = time.perf_counter()
+        order = self.learner.greedy_cover(inst.G)
+        return checked(inst, self.name, set(order), 0, time.perf_counter() - tick)
+
+    def learn(self, demos: list[tuple[Graph, Result]], k: int, instances: list[Graph]) -> None:
+        for inst, d in demos:
+            self.learner.add_demonstrations(inst.G, d.solution)
+        self.graphs += [i.G for i in instances]
+        if self.graphs and self.steps_per_round:
+            self.learner.train(self.graphs, self.steps_per_round, k)
+
+    def save(self, path: Path) -> None:
+        self.learner.save(path)
+
+    def load(self, path: Path) -> None:
+        self.learner = s2v.S2VLearner.load(path)
+
+
+class IlpView:
+    name = "ilp"
+
+    def __init__(self, cfg, seed: int, node_budget: int):
+        self.cfg, self.seed, self.node_budget = cfg, seed, node_budget
+        self.config = ranknet.RankNetConfig(hidden=tuple(cfg.hidden), lr=cfg.learning_rate, max_epochs=cfg.epochs,
+                                            patience=cfg.patience, seed=seed)
+        self.model: ranknet.RankNet | None = None
+        self.examples = None  # DAgger's aggregated pairs, over passes and rounds
+        self.val: tuple[list, list] = ([], [])
+
+    def _builders(self, insts: list[Graph]):
+        return [lambda G=i.G: mvc.build_ilp(G, self.seed)[0] for i in insts]
+
+    def train(self, pairs: list[tuple[Graph, list[int]]]) -> None:
+        """DAgger on these (instance, target cover) pairs, aggregating onto earlier examples."""
+        if not pairs:
+            return
+        insts = [i for i, _ in pairs]
+        targets = [mvc.cover_to_assignment(i.G, c) for i, c in pairs]
+        vb, vt = self.val
+        out = nodesel.dagger(self._builders(insts), targets, self.node_budget, passes=self.cfg.passes,
+                             beta=self.cfg.beta, examples=self.examples, val_instances=vb or None,
+                             val_targets=vt or None, config=self.config, seed=self.seed)
+        self.model, self.examples = out.ranknet, out.examples
+
+    def set_validation(self, pairs: list[tuple[Graph, list[int]]]) -> None:
+        self.val = (self._builders([i for i, _ in pairs]), [mvc.cover_to_assignment(i.G, c) for i, c in pairs])
+
+    def pretrain(self, labelled: list[tuple[Graph, list[int]]]) -> None:
+        self.train(labelled)
+
+    def solve(self, inst: Graph) -> Result:
+        model, _ = mvc.build_ilp(inst.G, self.seed)
+        sel = nodesel.RankedNodesel("policy", ranknet=self.model, seed=self.seed) if self.model else None
+        res = nodesel.solve_with_selector(model, sel, self.node_budget, self.seed)
+        cover = mvc.assignment_to_cover(res.assignment) if res.assignment is not None else None
+        return checked(inst, self.name, cover, res.nodes, res.seconds)
+
+    def learn(self, demos: list[tuple[Graph, Result]], k: int, instances: list[Graph]) -> None:
+        self.train([(inst, d.solution) for inst, d in demos])
+
+    def save(self, path: Path) -> None:
+        if self.model is not None:
+            self.model.save(path)
+
+    def load(self, path: Path) -> None:
+        if Path(path).exists():
+            self.model = ranknet.RankNet.load(path)
+
+
+def scip_default(inst: Graph, node_budget: int, seed: int) -> Result:
+    """SCIP's own node selection at the same node budget (the stand-in for the paper's Gurobi)."""
+    sol = mvc.solve_scip(inst.G, node_limit=node_budget, seed=seed)
+    return checked(inst, "scip", sol.cover, sol.nodes, sol.seconds)
+
+
+def two_approx(inst: Graph) -> Result:
+    tick = time.perf_counter()
+    cover = mvc.two_approx(inst.G)
+    return checked(inst, "approx", cover, 0, time.perf_counter() - tick)
