@@ -1,0 +1,1 @@
+"""Combinatorial experiments (minimum vertex cover, path planning): instances, views and learners."""
