@@ -38,7 +38,7 @@ from omegaconf import OmegaConf
 
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import mvc
-from copier_run.combinatorial.cotrain import Result, best_of, cotrain_round
+from copier_run.combinatorial.cotrain import Result, cotrain_round
 from copier_run.combinatorial.mvc_views import Graph, GraphView, IlpView, scip_default, two_approx
 from copier_run.errors import ConfigError, RunError
 from copier_run.records import _atomic_write, metadata_dict, write_json, write_text
@@ -152,6 +152,7 @@ def solve_or_load(plan: MvcPlan, rnd: int, method: str, inst: Graph, solve) -> R
         return Result(inst.name, method, d["objective"], d["cover"], d.get("nodes", 0), d.get("seconds", 0.0))
     r = solve()
     if r.feasible:
+        path.parent.mkdir(parents=True, exist_ok=True)
         mvc.write_solution(path, inst.name, method, inst.G, r.solution)
         data = json.loads(path.read_text())  # add the solve's cost beside the checked cover
         data.update(nodes=r.nodes, seconds=round(r.seconds, 4))

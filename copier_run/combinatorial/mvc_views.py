@@ -18,7 +18,7 @@ from pathlib import Path
 
 import networkx as nx
 
-from copier_run.combinatorial import mvc, nodesel, ranknet, s2v
+from copier_run.combinatorial import mvc, nodesel, ranknet
 from copier_run.combinatorial.cotrain import Result
 
 
@@ -46,6 +46,8 @@ class GraphView:
     name = "graph"
 
     def __init__(self, cfg, seed: int, steps_per_round: int, bc_steps: int):
+        from copier_run.combinatorial import s2v
+
         self.learner = s2v.S2VLearner(s2v.S2VConfig(
             embed_dim=cfg.embed_dim, rounds=cfg.rounds, lr=cfg.learning_rate, batch_size=cfg.batch_size,
             n_step=cfg.n_step, target_every=cfg.target_every, eps_start=cfg.eps_start, eps_end=cfg.eps_end,
@@ -77,6 +79,8 @@ class GraphView:
         self.learner.save(path)
 
     def load(self, path: Path) -> None:
+        from copier_run.combinatorial import s2v
+
         self.learner = s2v.S2VLearner.load(path)
 
 
@@ -101,9 +105,14 @@ class IlpView:
         insts = [i for i, _ in pairs]
         targets = [mvc.cover_to_assignment(i.G, c) for i, c in pairs]
         vb, vt = self.val
-        out = nodesel.dagger(self._builders(insts), targets, self.node_budget, passes=self.cfg.passes,
-                             beta=self.cfg.beta, examples=self.examples, val_instances=vb or None,
-                             val_targets=vt or None, config=self.config, seed=self.seed)
+        try:
+            out = nodesel.dagger(self._builders(insts), targets, self.node_budget, passes=self.cfg.passes,
+                                 beta=self.cfg.beta, examples=self.examples, val_instances=vb or None,
+                                 val_targets=vt or None, config=self.config, seed=self.seed)
+        except ValueError as exc:
+            if "no training pairs" not in str(exc):
+                raise
+            return  # every solve ended at the root (small graphs): nothing to rank, keep the model
         self.model, self.examples = out.ranknet, out.examples
 
     def set_validation(self, pairs: list[tuple[Graph, list[int]]]) -> None:
