@@ -1,0 +1,296 @@
+"""Tests of the graph view's S2V-DQN learner (copier_run/combinatorial/s2v.py)."""
+
+import itertools
+
+import networkx as nx
+import numpy as np
+import pytest
+import torch
+
+from copier_run.combinatorial.s2v import (
+    S2VConfig,
+    S2VLearner,
+    S2VNet,
+    aggregate,
+    demonstration_order,
+    greedy_cover,
+    large_margin_loss,
+    make_batch,
+    n_step_returns,
+    prepare,
+)
+
+# Thread count is the caller's business; on the shared 2-core machine one thread avoids oversubscription stalls.
+torch.set_num_threads(1)
+
+
+def covers_every_edge(G, cover):
+    for u, v in G.edges():
+        if u not in cover and v not in cover:
+            return False
+    return True
+
+
+def random_order_cover_size(G, rng):
+    """Add a uniformly random vertex with an uncovered edge until every edge is covered."""
+    cover = set()
+    while True:
+        cand = sorted({w for u, v in G.edges() if u not in cover and v not in cover for w in (u, v)})
+        if not cand:
+            return len(cover)
+        cover.add(cand[rng.integers(len(cand))])
+
+
+def brute_force_min_cover(G):
+    """Smallest cover by enumerating subsets by size (first one in lexicographic order)."""
+    V = sorted(G.nodes())
+    for k in range(len(V) + 1):
+        for S in itertools.combinations(V, k):
+            if covers_every_edge(G, set(S)):
+                return set(S)
+
+
+# ------------------------------------------------------------------------------------------------- hand checks
+
+
+def test_large_margin_loss_by_hand():
+    q = torch.tensor(
+        [
+            [1.0, 2.5, 2.0, 0.5],  # a_E = 2
+            [3.0, 2.5, 1.0, 2.9],  # a_E = 0, action 3 invalid
+            [0.0, 5.0, 1.0, 1.0],  # a_E = 1
+        ]
+    )
+    valid = torch.tensor([[True] * 4, [True, True, True, False], [True] * 4])
+    expert = torch.tensor([2, 0, 1])
+    # Row 0: Q + l = [1.8, 3.3, 2.0, 1.3]            -> max 3.3, minus Q(a_E) = 2.0  -> 1.3
+    # Row 1: Q + l = [3.0, 3.3, 1.8, (3.7 invalid)]  -> max 3.3, minus 3.0           -> 0.3
+    # Row 2: Q + l = [0.8, 5.0, 1.8, 1.8]            -> max 5.0, minus 5.0           -> 0.0
+    got = large_margin_loss(q, valid, expert, margin=0.8)
+    assert torch.allclose(got, torch.tensor([1.3, 0.3, 0.0]), atol=1e-6)
+
+
+def test_n_step_returns_by_hand():
+    r = [-1.0] * 7
+    # gamma = 0.9, n = 5: a full window is -(1 + .9 + .81 + .729 + .6561) = -4.0951
+    # t = 0, 1 bootstrap from s_5, s_6; t = 2 ends exactly at the terminal s_7 (no bootstrap);
+    # t = 3: -(1 + .9 + .81 + .729) = -3.439, t = 4: -2.71, t = 5: -1.9, t = 6: -1.
+    want = [(-4.0951, 5), (-4.0951, 6), (-4.0951, None), (-3.439, None), (-2.71, None), (-1.9, None), (-1.0, None)]
+    got = n_step_returns(r, n=5, gamma=0.9, terminal=True)
+    assert [b for _, b in got] == [b for _, b in want]
+    assert np.allclose([g for g, _ in got], [w for w, _ in want])
+    # Cut episode (s_7 not terminal): only the windows that fit, each bootstrapping from s_{t+5}.
+    cut = n_step_returns(r, n=5, gamma=0.9, terminal=False)
+    assert [b for _, b in cut] == [5, 6, 7]
+    assert np.allclose([g for g, _ in cut], [-4.0951] * 3)
+
+
+def test_demonstration_order_and_stored_returns():
+    G = nx.Graph([(0, 1), (0, 2), (0, 3), (3, 4)])
+    # residual degrees: 0 has 3, 3 has 2 -> 0 first; then 3 has 1 left (edge 3-4) -> [0, 3]; 4 is redundant.
+    assert demonstration_order(G, {0, 3, 4}) == [0, 3]
+    # tie (1 and 2 both have 2 uncovered edges on the path 0-1-2-3) goes to the smaller label
+    P = nx.path_graph(4)
+    assert demonstration_order(P, {1, 2}) == [1, 2]
+    with pytest.raises(ValueError):
+        demonstration_order(G, {0})  # edge 3-4 uncovered
+    with pytest.raises(ValueError):
+        demonstration_order(G, {0, 3, 99})
+    # stored demonstration transitions: rewards -1 (reward_scale 1), n = 5, gamma = 1 -> returns -2, -1, terminal
+    learner = S2VLearner(S2VConfig(seed=0))
+    learner.add_demonstrations(P, {1, 2})
+    assert [(tr.t, tr.ret, tr.boot) for tr in learner.demos] == [(0, -2.0, -1), (1, -1.0, -1)]
+
+
+def test_lambda_demo_and_epsilon_schedules():
+    learner = S2VLearner(S2VConfig(eps_steps=1000))
+    assert learner.lambda_demo(0) == pytest.approx(0.2)
+    assert learner.lambda_demo(10) == pytest.approx(0.2 / 1.5)  # 0.2 / (1 + 10 * 0.05)
+    assert learner.epsilon() == pytest.approx(1.0)
+    learner.env_steps = 500
+    assert learner.epsilon() == pytest.approx(0.525)  # halfway from 1.0 to 0.05
+    learner.env_steps = 5000
+    assert learner.epsilon() == pytest.approx(0.05)
+
+
+# -------------------------------------------------------------------------------------------- network and acting
+
+
+def test_sparse_message_passing_equals_dense():
+    G = nx.erdos_renyi_graph(9, 0.4, seed=3)
+    inst = prepare(G)
+    cover = np.zeros(9, dtype=bool)
+    cover[[2, 5]] = True
+    b = make_batch([(inst, cover)])
+    mu = torch.randn(9, 4, generator=torch.Generator().manual_seed(0))
+    # dense residual adjacency, built edge by edge: only edges with neither end in the cover
+    A = torch.zeros(9, 9)
+    for u, v in G.edges():
+        if not cover[u] and not cover[v]:
+            A[u, v] = A[v, u] = 1.0
+    assert torch.allclose(aggregate(mu, b.src, b.dst), A @ mu, atol=1e-6)
+    assert torch.equal(b.deg.squeeze(1), A.sum(1))
+
+    # the whole embedding against a dense structure2vec written from the paper's formula
+    torch.manual_seed(1)
+    net = S2VNet(embed_dim=8, rounds=3)
+    w = inst.weight
+    x = torch.from_numpy(cover.astype(np.float32)).unsqueeze(1)
+    deg = A.sum(1, keepdim=True)
+    m = torch.zeros(9, 8)
+    with torch.no_grad():
+        th4 = torch.relu(net.theta4.weight.T * w)  # (1, p): relu(theta4 w), the same on every edge
+        for _ in range(3):
+            m = torch.relu(net.theta1(x) + (w * A @ m) @ net.theta2.weight.T + (deg * th4) @ net.theta3.weight.T)
+        pooled = m.sum(0, keepdim=True)
+        h = torch.cat([(pooled @ net.theta6.weight.T).expand(9, -1), m @ net.theta7.weight.T], dim=1)
+        q_dense = net.theta5(torch.relu(h)).squeeze(1)
+        assert torch.allclose(net(b), q_dense, atol=1e-5)
+
+
+def test_block_diagonal_batch_equals_separate_forwards():
+    torch.manual_seed(0)
+    net = S2VNet()
+    g1, g2 = prepare(nx.erdos_renyi_graph(15, 0.3, seed=1)), prepare(nx.erdos_renyi_graph(11, 0.3, seed=2))
+    m1, m2 = np.zeros(15, dtype=bool), np.zeros(11, dtype=bool)
+    m1[[0, 4]] = True
+    with torch.no_grad():
+        both = net(make_batch([(g1, m1), (g2, m2)]))
+        assert torch.allclose(both[:15], net(make_batch([(g1, m1)])), atol=1e-5)
+        assert torch.allclose(both[15:], net(make_batch([(g2, m2)])), atol=1e-5)
+
+
+def test_greedy_cover_is_valid():
+    torch.manual_seed(0)
+    net = S2VNet()
+    rng = np.random.default_rng(0)
+    graphs = [nx.erdos_renyi_graph(int(rng.integers(5, 40)), 0.15, seed=i) for i in range(8)]
+    # labels that are not 0..n-1, isolated vertices, and a self-loop
+    H = nx.relabel_nodes(nx.erdos_renyi_graph(20, 0.2, seed=9), {i: 3 * i + 7 for i in range(20)})
+    H.add_nodes_from([1000, 1001, 1002])
+    H.add_edge(1002, 1002)
+    graphs.append(H)
+    for G in graphs:
+        order = greedy_cover(net, G)
+        assert len(order) == len(set(order))
+        assert set(order) <= set(G.nodes())
+        assert covers_every_edge(G, set(order))
+    assert 1002 in greedy_cover(net, H)  # only it covers its self-loop
+    assert greedy_cover(net, nx.empty_graph(6)) == []
+    assert greedy_cover(net, nx.Graph()) == []
+
+
+def test_one_forward_per_added_vertex():
+    torch.manual_seed(0)
+    net = S2VNet()
+    calls = []
+    net.register_forward_hook(lambda mod, inp, out: calls.append(out.shape[0]))
+    G = nx.erdos_renyi_graph(80, 0.15, seed=4)
+    order = greedy_cover(net, G)
+    assert len(calls) == len(order) > 0
+    assert all(n == 80 for n in calls)  # each forward scores every vertex
+    calls.clear()
+    greedy_cover(net, nx.empty_graph(10))
+    assert calls == []
+
+
+# --------------------------------------------------------------------------------------------------- learning
+
+
+def test_training_beats_random_order():
+    sizes = np.random.default_rng(0).integers(20, 31, size=30)
+    train = [nx.erdos_renyi_graph(int(n), 0.15, seed=i) for i, n in enumerate(sizes)]
+    held_out = [nx.erdos_renyi_graph(25, 0.15, seed=1000 + i) for i in range(20)]
+    rng = np.random.default_rng(5)
+    random_mean = np.mean([np.mean([random_order_cover_size(G, rng) for _ in range(10)]) for G in held_out])
+    learner = S2VLearner(S2VConfig(lr=1e-3, eps_steps=400, target_every=100, seed=0))
+    learner.train(train, 600)
+    learned = [learner.greedy_cover(G) for G in held_out]
+    assert all(covers_every_edge(G, set(o)) for G, o in zip(held_out, learned))
+    learned_mean = np.mean([len(o) for o in learned])
+    # measured: random order 18.54, learned 13.4 (seeds 0, 1, 2: 13.4, 13.3, 13.4)
+    assert learned_mean < random_mean - 2.0, (learned_mean, random_mean)
+
+
+def test_behaviour_cloning_reproduces_optimal_demonstrations():
+    graphs = [nx.erdos_renyi_graph(12, 0.3, seed=i) for i in range(20)]
+    optimal = [brute_force_min_cover(G) for G in graphs]
+    learner = S2VLearner(S2VConfig(seed=0))
+    orders = [learner.add_demonstrations(G, S) for G, S in zip(graphs, optimal)]
+
+    def step_accuracy():
+        hit = total = 0
+        for G, order in zip(graphs, orders):
+            inst = prepare(G)
+            mask = np.zeros(inst.n, dtype=bool)
+            for v in order:  # vertex v has index v: the graphs are labelled 0..11
+                with torch.no_grad():
+                    b = make_batch([(inst, mask)])
+                    q = learner.net(b).masked_fill(~b.candidate, float("-inf"))
+                hit += int(torch.argmax(q)) == v
+                total += 1
+                mask[v] = True
+        return hit / total
+
+    before = step_accuracy()
+    learner.pretrain(400)
+    after = step_accuracy()
+    # measured: 0.14 before, 0.85-0.91 after 100-600 steps
+    assert before < 0.4 and after >= 0.75, (before, after)
+    # the cloned greedy policy finds covers of (near) optimal size
+    sizes = [len(learner.greedy_cover(G)) for G in graphs]
+    assert np.mean(sizes) <= np.mean([len(S) for S in optimal]) + 0.3
+
+
+def test_demonstrations_enter_dqn_training():
+    """With demonstrations the update includes lambda * J_E: a large lambda pushes a_E to the argmax."""
+    graphs = [nx.erdos_renyi_graph(12, 0.3, seed=i) for i in range(6)]
+    learner = S2VLearner(S2VConfig(seed=0, lr=1e-3, demo_c=20.0, learn_start=10**9))  # demonstrations only
+    orders = [learner.add_demonstrations(G, brute_force_min_cover(G)) for G in graphs]
+    learner.train(graphs, 300, k=0)
+    hit = total = 0
+    for tr in learner.demos:
+        mask = np.zeros(tr.inst.n, dtype=bool)
+        mask[tr.order[: tr.t]] = True
+        with torch.no_grad():
+            b = make_batch([(tr.inst, mask)])
+            q = learner.net(b).masked_fill(~b.candidate, float("-inf"))
+        hit += int(torch.argmax(q)) == int(tr.order[tr.t])
+        total += 1
+    assert total == sum(len(o) for o in orders)
+    assert hit / total >= 0.7, hit / total
+
+
+# ------------------------------------------------------------------------------------------- persistence, seeds
+
+
+def _small_run(seed):
+    graphs = [nx.erdos_renyi_graph(15, 0.2, seed=i) for i in range(5)]
+    learner = S2VLearner(S2VConfig(seed=seed, batch_size=16, demo_batch_size=8, learn_start=16, target_every=20))
+    learner.add_demonstrations(graphs[0], brute_force_min_cover(graphs[0]))
+    stats = learner.train(graphs, 120, k=1)
+    return learner, stats
+
+
+def test_save_load_round_trip(tmp_path):
+    learner, _ = _small_run(0)
+    learner.save(tmp_path / "s2v.pt")
+    loaded = S2VLearner.load(tmp_path / "s2v.pt")
+    assert loaded.config == learner.config
+    G = nx.erdos_renyi_graph(30, 0.15, seed=77)
+    b = make_batch([(prepare(G), np.zeros(30, dtype=bool))])
+    with torch.no_grad():
+        assert torch.equal(learner.net(b), loaded.net(b))
+        assert torch.equal(learner.target(b), loaded.target(b))
+    assert loaded.env_steps == learner.env_steps == 120
+    assert loaded.greedy_cover(G) == learner.greedy_cover(G)
+
+
+def test_same_seed_same_training():
+    a, sa = _small_run(3)
+    b, sb = _small_run(3)
+    c, _ = _small_run(4)
+    assert sa == sb
+    for (name, pa), pb in zip(a.net.state_dict().items(), b.net.state_dict().values()):
+        assert torch.equal(pa, pb), name
+    assert any(not torch.equal(pa, pc) for pa, pc in zip(a.net.state_dict().values(), c.net.state_dict().values()))
