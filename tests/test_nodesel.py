@@ -361,3 +361,19 @@ def test_dagger_collects_from_every_pass_and_policy_vs_default():
     default = [value(solve_with_selector(b(), None, budget, 0)) for b in test]
     print("policy", learned, "default", default)
     assert np.mean(learned) <= np.mean(default)
+
+
+def test_dagger_early_stops_on_the_validation_instances():
+    n, p, budget = 16, 0.35, 10
+    train_edges = [random_edges(n, p, 300 + s) for s in range(3)]
+    val_edges = [random_edges(n, p, 400 + s) for s in range(2)]
+    train = [vc_builder(n, e) for e in train_edges]
+    val = [vc_builder(n, e) for e in val_edges]
+    targets = [brute_force_vc(n, e)[1] for e in train_edges]
+    val_targets = [brute_force_vc(n, e)[1] for e in val_edges]
+    cfg = RankNetConfig(max_epochs=40, patience=5, seed=0)
+    out = dagger(train, targets, budget, passes=2, config=cfg, val_instances=val, val_targets=val_targets, seed=0)
+    assert out.val_examples is not None and len(out.val_examples) > 0
+    hist = out.ranknet.history
+    # The kept weights are the best epoch's on the validation instances' pairs.
+    assert bce_loss(out.ranknet, out.val_examples.good, out.val_examples.other) == pytest.approx(min(hist.val_loss), abs=1e-5)
