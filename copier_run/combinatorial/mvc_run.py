@@ -148,8 +148,11 @@ def solve_or_load(plan: MvcPlan, rnd: int, method: str, inst: Graph, solve) -> R
     """The round's solution of ``inst`` by ``method``: read (and re-checked) if on disk, else solved and written."""
     path = solution_path(plan, rnd, method, inst.name)
     if path.exists():
-        d = mvc.read_solution(path, inst.G)
-        return Result(inst.name, method, d["objective"], d["cover"], d.get("nodes", 0), d.get("seconds", 0.0))
+        try:
+            d = mvc.read_solution(path, inst.G)
+        except (mvc.InvalidSolution, ValueError, KeyError) as exc:
+            raise RunError(f"{path}: {exc}; an invalid solution is never counted: delete it or use overwrite=true") from None
+        return Result(inst.name, method, float(d["objective"]), d["cover"], d.get("nodes", 0), d.get("seconds", 0.0))
     r = solve()
     if r.feasible:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,124 @@
+"""The MVC experiment through the CLI: bad values, a tiny end-to-end run, its records, reruns."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from copier_run.cli import CONFIGS
+from copier_run.precheck import check_command_line
+from test_cli import ok, run_cli
+
+#: a run of a few seconds: 2 labelled, 2 unlabelled (one round), 1 validation, 3 test graphs
+TINY_MVC = ["env=mvc", "experiment=mvc_smoke", "env.rounds=1",
+            "env.sizes={labelled: 2, unlabelled: 2, validation: 1, test: 3}",
+            "graph_learner.steps_per_round=30", "graph_learner.bc_epochs=5", "quiet=true"]
+
+
+@pytest.mark.parametrize("args,start", [
+    (["env=mvc", "env.scale=1-2"], "env.scale=1-2"),
+    (["env=mvc", "env.node_budget=0"], "env.node_budget=0"),
+    (["env=mvc", "env.rounds=7"], "env.sizes.unlabelled=60"),  # 60 graphs are no 7 whole batches
+    (["env=mvc", "views=odd_even"], "views=odd_even"),
+    (["env=mvc", "learner.gamma=0.9"], "learner.gamma=0.9"),
+    (["env=mvc", "method=union"], "method=union"),
+    (["env=mvc", "graph_learner.batch_size=0"], "graph_learner.batch_size=0"),
+    (["env=mvc", "ilp_learner.beta=2"], "ilp_learner.beta=2"),
+    (["env=hopper", "env.node_budget=100"], "env.node_budget=100"),
+    (["env=hopper", "method=scip"], "method=scip"),
+    (["env=acrobot", "graph_learner.margin=1"], "graph_learner.margin=1"),
+    (["env=acrobot", "exchange.to=both"], "exchange.to=both"),
+])
+def test_values_of_another_family_or_out_of_range_are_one_line(tmp_path, args, start):
+    line = check_command_line(CONFIGS, [*args, f"results_dir={tmp_path / 'res'}"])
+    assert line is not None and line.startswith(start), line
+    assert "\n" not in line
+    assert not (tmp_path / "res").exists()
+
+
+def edges_of(path: Path) -> list[tuple[int, int]]:
+    """The edges of an edgelist file, parsed here without networkx (independent of the code)."""
+    out = []
+    for line in path.read_text().splitlines():
+        u, v = line.split()[:2]
+        out.append((int(u), int(v)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def mvc_run(tmp_path_factory):
+    base = tmp_path_factory.mktemp("mvc")
+    r = ok(run_cli(base, *TINY_MVC, f"env.data_dir={base / 'data'}"))
+    return r, base / "res" / "mvc" / "20-40" / "copier" / "seed_0", base / "data" / "20-40" / "instances_0"
+
+
+def test_every_counted_cover_covers_every_edge(mvc_run):
+    r, stem, data = mvc_run
+    sols = sorted(stem.with_suffix(".solutions").rglob("*.json"))
+    assert sols, "no solutions written"
+    for p in sols:
+        d = json.loads(p.read_text())
+        assert set(d) >= {"graph", "method", "cover", "objective"}
+        graph = next(data.rglob(f"{d['graph']}.edgelist"))
+        cover = set(d["cover"])
+        assert d["objective"] == len(cover) == len(d["cover"])
+        assert all(u in cover or v in cover for u, v in edges_of(graph)), f"{p} leaves an edge uncovered"
+
+
+def test_csv_rows_final_is_the_better_view_and_gaps(mvc_run):
+    r, stem, data = mvc_run
+    with open(stem.with_suffix(".csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ["round", "split", "graph", "method", "objective", "nodes", "seconds", "gap"]
+    test = [row for row in rows if row["split"] == "test"]
+    graphs = sorted({row["graph"] for row in test})
+    assert len(graphs) == 3
+    for g in graphs:
+        by = {row["method"]: float(row["objective"]) for row in test if row["graph"] == g}
+        assert set(by) == {"graph", "ilp", "final"}
+        assert by["final"] == min(by["graph"], by["ilp"])
+        best = json.loads(next(data.rglob(f"{g}.label.json")).read_text())["objective"]
+        for row in test:
+            if row["graph"] == g:
+                assert float(row["gap"]) == pytest.approx((float(row["objective"]) - best) / best)
+    unl = [row for row in rows if row["split"] == "unlabelled"]
+    assert {row["method"] for row in unl} == {"graph", "ilp"} and len(unl) == 4
+    meta = json.loads(stem.with_suffix(".json").read_text())
+    assert meta["status"] == "complete"
+
+
+def test_rerun_skips_and_a_lost_csv_is_rebuilt_from_the_solutions(mvc_run, tmp_path):
+    r, stem, data = mvc_run
+    again = ok(run_cli(r.cwd, *[a for a in TINY_MVC if a != "quiet=true"], f"env.data_dir={data.parent.parent}"))
+    assert "complete:" in again.stdout
+    before = stem.with_suffix(".csv").read_text()
+    stem.with_suffix(".csv").unlink()
+    meta = json.loads(stem.with_suffix(".json").read_text())
+    meta["status"] = "running"  # as a kill leaves it
+    stem.with_suffix(".json").write_text(json.dumps(meta))
+    ok(run_cli(r.cwd, *TINY_MVC, f"env.data_dir={data.parent.parent}"))
+    assert stem.with_suffix(".csv").read_text() == before
+
+
+def test_a_tampered_solution_is_refused_not_counted(mvc_run, tmp_path):
+    import shutil
+
+    r, stem, data = mvc_run
+    res = tmp_path / "res"
+    shutil.copytree(stem.parent.parent.parent.parent, res)
+    mine = res / "mvc" / "20-40" / "copier" / "seed_0"
+    p = sorted(mine.with_suffix(".solutions").rglob("*.json"))[-1]
+    d = json.loads(p.read_text())
+    d["cover"] = d["cover"][1:]
+    d["objective"] -= 1
+    p.write_text(json.dumps(d))
+    meta = json.loads(mine.with_suffix(".json").read_text())
+    meta["status"] = "running"
+    mine.with_suffix(".json").write_text(json.dumps(meta))
+    bad = run_cli(tmp_path, *TINY_MVC, f"env.data_dir={data.parent.parent}", res=res)
+    assert bad.returncode == 2 and "Traceback" not in bad.output, bad.describe()
+    (line,) = bad.stderr.strip().splitlines()
+    assert str(p) in line and "never counted" in line
