@@ -1,0 +1,124 @@
+"""Figure 5's numbers: relative gap to CoPiEr Final per graph, per scale and method (MVC test graphs).
+
+Reads ``<results>/mvc/<scale>/<method>/seed_<n>.csv`` (``copier_run.combinatorial.mvc_run``), keeps
+runs whose JSON says complete, and for every test graph g of seed n computes
+(obj(method, g) - obj(CoPiEr Final, g)) / obj(CoPiEr Final, g) against the copier run of the same
+seed; a method's cell pools its (seed, graph) values: mean, sample std, n, IQM with a 95% percentile
+bootstrap interval (the control table's ``summary``), and the mean primal gap to the best-known
+objective (the ``gap`` column). Writes ``mvc.md`` and ``mvc.csv`` (tidy) into ``--out``; with
+``--figure`` also the bar chart ``mvc.png`` (Figure 5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from control_table import summary  # noqa: E402  (mean, std, IQM and its bootstrap CI)
+
+#: (run method, row method) -> the paper's label, in the figure's order
+LABELS = [
+    (("copier", "final"), "CoPiEr Final"),
+    (("copier", "graph"), "Graph (CoPiEr)"),
+    (("copier", "ilp"), "ILP (CoPiEr)"),
+    (("single", "final"), "non-CoPiEr Final"),
+    (("single", "graph"), "Graph (RL)"),
+    (("single", "ilp"), "ILP (DAgger)"),
+    (("retrospective", "ilp"), "ILP (Retrospective Imitation)"),
+    (("scip", "scip"), "SCIP (same node budget)"),
+    (("approx", "approx"), "2-approximation"),
+]
+COLUMNS = ["scale", "method", "mean", "std", "n", "iqm", "ci_low", "ci_high", "primal_gap_mean"]
+
+
+def load(results: Path) -> pd.DataFrame:
+    """Test rows of every complete run: scale, run, seed, graph, method, objective, gap."""
+    frames = []
+    for csv_path in sorted((results / "mvc").glob("*/*/seed_*.csv")):
+        meta = csv_path.with_suffix(".json")
+        if not meta.exists() or json.loads(meta.read_text()).get("status") != "complete":
+            continue
+        d = pd.read_csv(csv_path)
+        d = d[d["split"] == "test"].copy()
+        d["scale"], d["run"] = csv_path.parent.parent.name, csv_path.parent.name
+        d["seed"] = int(csv_path.stem.split("_")[1])
+        frames.append(d)
+    if not frames:
+        raise SystemExit(f"mvc_table: no complete MVC runs under {results / 'mvc'}")
+    return pd.concat(frames, ignore_index=True)
+
+
+def compute(d: pd.DataFrame) -> list[dict]:
+    ref = d[(d["run"] == "copier") & (d["method"] == "final")].set_index(["scale", "seed", "graph"])["objective"]
+    out = []
+    for scale in sorted(d["scale"].unique()):
+        for (run, method), label in LABELS:
+            rows = d[(d["scale"] == scale) & (d["run"] == run) & (d["method"] == method)]
+            vals, gaps = [], []
+            for r in rows.itertuples():
+                key = (scale, r.seed, r.graph)
+                if key in ref.index and math.isfinite(r.objective):
+                    vals.append((r.objective - ref[key]) / ref[key])
+                    gaps.append(r.gap)
+            if not vals:
+                continue
+            s = summary(vals, len(vals))
+            out.append({"scale": scale, "method": label, **{k: s[k] for k in ("mean", "std", "n", "iqm", "ci_low", "ci_high")},
+                        "primal_gap_mean": float(pd.Series(gaps).mean())})
+    return out
+
+
+def markdown(table: list[dict]) -> str:
+    lines = ["| scale | method | relative gap to CoPiEr Final (mean ± std) | IQM [95% CI] | n | primal gap to best known |",
+             "|---|---|---|---|---|---|"]
+    for t in table:
+        ci = f"[{t['ci_low']:.4f}, {t['ci_high']:.4f}]" if math.isfinite(t["ci_low"]) else ""
+        std = f" ± {t['std']:.4f}" if math.isfinite(t["std"]) else ""
+        lines.append(f"| {t['scale']} | {t['method']} | {t['mean']:.4f}{std} | {t['iqm']:.4f} {ci} | {t['n']} | {t['primal_gap_mean']:.4f} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(table: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scales = sorted({t["scale"] for t in table})
+    fig, axes = plt.subplots(1, len(scales), figsize=(5 * len(scales), 4), squeeze=False)
+    for ax, scale in zip(axes[0], scales):
+        cells = [t for t in table if t["scale"] == scale]
+        ax.bar(range(len(cells)), [c["mean"] for c in cells], yerr=[c["std"] if math.isfinite(c["std"]) else 0 for c in cells])
+        ax.set_xticks(range(len(cells)), [c["method"] for c in cells], rotation=60, ha="right", fontsize=8)
+        ax.set_title(f"MVC {scale}")
+        ax.set_ylabel("relative gap to CoPiEr Final")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, metadata={"Software": None})
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="mvc_table", description=__doc__.splitlines()[0])
+    p.add_argument("--results", type=Path, default=Path("results"))
+    p.add_argument("--out", type=Path, default=Path("results/tables"))
+    p.add_argument("--figure", type=Path, default=None, help="also write Figure 5 (a .png path)")
+    a = p.parse_args(argv)
+    table = compute(load(a.results))
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "mvc.md").write_text(markdown(table))
+    pd.DataFrame(table, columns=COLUMNS).to_csv(a.out / "mvc.csv", index=False)
+    if a.figure:
+        a.figure.parent.mkdir(parents=True, exist_ok=True)
+        figure(table, a.figure)
+    print(markdown(table), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
