@@ -128,7 +128,7 @@ def test_sparse_message_passing_equals_dense():
     for u, v in G.edges():
         if not cover[u] and not cover[v]:
             A[u, v] = A[v, u] = 1.0
-    assert torch.allclose(aggregate(mu, b.src, b.dst), A @ mu, atol=1e-6)
+    assert torch.allclose(aggregate(b, mu), inst.weight * A @ mu, atol=1e-6)
     assert torch.equal(b.deg.squeeze(1), A.sum(1))
 
     # the whole embedding against a dense structure2vec written from the paper's formula
@@ -204,11 +204,12 @@ def test_training_beats_random_order():
     rng = np.random.default_rng(5)
     random_mean = np.mean([np.mean([random_order_cover_size(G, rng) for _ in range(10)]) for G in held_out])
     learner = S2VLearner(S2VConfig(lr=1e-3, eps_steps=400, target_every=100, seed=0))
-    learner.train(train, 600)
+    learner.train(train, 1500)
     learned = [learner.greedy_cover(G) for G in held_out]
     assert all(covers_every_edge(G, set(o)) for G, o in zip(held_out, learned))
     learned_mean = np.mean([len(o) for o in learned])
-    # measured: random order 18.54, learned 13.4 (seeds 0, 1, 2: 13.4, 13.3, 13.4)
+    # measured: random order 18.54; learned 13.2, 13.15, 13.2 with seeds 0, 1, 2 (after 600 steps: 13.45, 13.25,
+    # 13.4); on these graphs the optimum (SCIP) averages 13.15 and greedy by residual degree 13.75.
     assert learned_mean < random_mean - 2.0, (learned_mean, random_mean)
 
 
@@ -243,22 +244,32 @@ def test_behaviour_cloning_reproduces_optimal_demonstrations():
 
 
 def test_demonstrations_enter_dqn_training():
-    """With demonstrations the update includes lambda * J_E: a large lambda pushes a_E to the argmax."""
+    """The update adds lambda_demo(k) * J_E on demonstrations: with a large weight (k = 0) it drives the mean J_E
+    down and a_E to the argmax; with k = 1e6 (lambda about 4e-4) only the TD loss on demonstrations is left."""
     graphs = [nx.erdos_renyi_graph(12, 0.3, seed=i) for i in range(6)]
-    learner = S2VLearner(S2VConfig(seed=0, lr=1e-3, demo_c=20.0, learn_start=10**9))  # demonstrations only
-    orders = [learner.add_demonstrations(G, brute_force_min_cover(G)) for G in graphs]
-    learner.train(graphs, 300, k=0)
-    hit = total = 0
-    for tr in learner.demos:
-        mask = np.zeros(tr.inst.n, dtype=bool)
-        mask[tr.order[: tr.t]] = True
+    covers = [brute_force_min_cover(G) for G in graphs]
+
+    def run(k):
+        learner = S2VLearner(S2VConfig(seed=0, lr=1e-3, demo_c=20.0, learn_start=10**9))  # demonstrations only
+        for G, S in zip(graphs, covers):
+            learner.add_demonstrations(G, S)
+        learner.train(graphs, 300, k=k)
+        trs = learner.demos
+        b = make_batch([(tr.inst, np.isin(np.arange(tr.inst.n), tr.order[: tr.t])) for tr in trs])
         with torch.no_grad():
-            b = make_batch([(tr.inst, mask)])
             q = learner.net(b).masked_fill(~b.candidate, float("-inf"))
-        hit += int(torch.argmax(q)) == int(tr.order[tr.t])
-        total += 1
-    assert total == sum(len(o) for o in orders)
-    assert hit / total >= 0.7, hit / total
+        qpad = torch.full((len(trs), 12), float("-inf"))  # every graph has 12 vertices: row g = state g
+        qpad[b.graph_index, torch.arange(len(q)) % 12] = q
+        expert = torch.tensor([int(tr.order[tr.t]) for tr in trs])
+        je = large_margin_loss(qpad, torch.isfinite(qpad), expert, 0.8).mean().item()
+        accuracy = (qpad.argmax(dim=1) == expert).float().mean().item()
+        return je, accuracy
+
+    je_on, acc_on = run(k=0)
+    je_off, acc_off = run(k=1e6)
+    # measured: J_E 0.34 and accuracy 0.94 with lambda = 20; J_E 0.73 and accuracy 0.80 with lambda ~ 0
+    assert je_on < 0.6 * je_off, (je_on, je_off)
+    assert acc_on >= 0.85, acc_on
 
 
 # ------------------------------------------------------------------------------------------- persistence, seeds
