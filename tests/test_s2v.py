@@ -20,8 +20,14 @@ from copier_run.combinatorial.s2v import (
     prepare,
 )
 
-# Thread count is the caller's business; on the shared 2-core machine one thread avoids oversubscription stalls.
-torch.set_num_threads(1)
+
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """Thread count is the caller's business; here one thread, as two stall badly on the shared 2-core machine."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
 
 
 def covers_every_edge(G, cover):
@@ -116,9 +122,12 @@ def test_lambda_demo_and_epsilon_schedules():
 # -------------------------------------------------------------------------------------------- network and acting
 
 
-def test_sparse_message_passing_equals_dense():
+@pytest.mark.parametrize("msg_scale", ["mean_degree", "unit"])
+def test_sparse_message_passing_equals_dense(msg_scale):
     G = nx.erdos_renyi_graph(9, 0.4, seed=3)
-    inst = prepare(G)
+    inst = prepare(G, msg_scale)
+    # w = 1 / mean degree = n / (2 |E|), or 1
+    assert inst.weight == pytest.approx(9 / (2 * G.number_of_edges()) if msg_scale == "mean_degree" else 1.0)
     cover = np.zeros(9, dtype=bool)
     cover[[2, 5]] = True
     b = make_batch([(inst, cover)])

@@ -16,8 +16,8 @@ matrix)::
 
 with x_v = [v in S] (theta1 has a bias, which plays the constant feature).  The edge weight w is 1 in the paper;
 here the default ``msg_scale="mean_degree"`` uses w = 1 / (mean degree of the input graph), because with w = 1 and
-no normalisation the T = 5 rounds of sums grow like deg^5 (about 1e9 on ER(500, 0.15)), whereas dividing by the
-mean degree keeps embeddings O(1) at any density while keeping the *relative* (residual) degree information.
+no normalisation the T = 5 rounds of sums can grow like deg^5 (75^5, about 2e9, on ER(500, 0.15)), whereas dividing
+by the mean degree keeps embeddings O(1) at any density while keeping the *relative* (residual) degree information.
 ``msg_scale="unit"`` gives the paper's w = 1.
 
 Demonstrations.  A cover is turned into a vertex order by residual degree (:func:`demonstration_order`: repeatedly
@@ -27,7 +27,8 @@ are redundant and dropped).  (a) :meth:`S2VLearner.pretrain` does behaviour clon
 transitions stay in their own buffer; every update draws a batch from the agent's replay and one from the
 demonstrations, and minimises the n-step TD loss on both plus ``lambda_demo(k) * J_E`` on the demonstrations, with
 the large-margin loss J_E = max_a [Q(s, a) + l(a_E, a)] - Q(s, a_E) (l = margin for a != a_E, 0 for a_E) and
-lambda_demo(k) = demo_c / (1 + k * demo_decay), k given by the caller (the co-training round).
+lambda_demo(k) = demo_c / (1 + k * demo_decay), k given by the caller (the co-training round).  The TD loss is
+the Huber loss of DQN; gradients are clipped to norm ``grad_clip`` (10; our choice, not from the papers).
 """
 
 from __future__ import annotations
