@@ -44,5 +44,24 @@ reproduce-control: install
 	$(VENV)/bin/copier-run experiment=control_table
 	$(MAKE) table-control fig-control
 
+# Minimum vertex cover (Section 6.2, Figure 5). The smoke run takes a few minutes on 2 cores.
+MVC_METHODS := copier,single,retrospective,scip,approx
+smoke-mvc: install
+	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=mvc experiment=mvc_smoke method=$(MVC_METHODS) \
+	    results_dir=results/runs/mvc-smoke
+	$(PY) scripts/mvc_table.py --results results/runs/mvc-smoke --out results/runs/mvc-smoke/tables
+
+# The 100-200 scale with the paper's split sizes and 4 rounds (not yet committed: see README).
+reproduce-mvc: install
+	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=mvc env.scale=100-200 env.node_budget=100 \
+	    method=$(MVC_METHODS) seed=0 results_dir=results
+	$(MAKE) table-mvc fig-mvc
+
+table-mvc: install
+	$(PY) scripts/mvc_table.py --results results --out results/tables
+
+fig-mvc: install
+	$(PY) scripts/mvc_table.py --results results --out results/tables --figure results/figures/mvc.png
+
 clean:
 	rm -rf $(VENV) *.egg-info
