@@ -24,11 +24,14 @@ instance it had reached; the CSV is rewritten whole (atomically) from the soluti
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
+import os
 import json
 import math
 import shutil
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -135,6 +138,18 @@ def labels(graphs: list[Graph], time_limit: float, seed: int) -> list[tuple[Grap
         lab = mvc.read_label(mvc.label_path(g.path), g.G)
         out.append((g, lab["cover"], lab))
     return out
+
+
+@contextmanager
+def shared_data(folder: Path):
+    """An exclusive, blocking OS lock on an instance set while it is generated or labelled."""
+    folder.mkdir(parents=True, exist_ok=True)
+    fd = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
 # ------------------------------------------------------------------------------- solutions on disk
@@ -269,14 +284,15 @@ def train(plan: MvcPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolv
     write_json(meta_path, meta)
     say = (lambda *a: None) if cfg.quiet else (lambda *a: print("copier-run:", *a, flush=True))
     say(f"instances in {plan.data}; writing {csv_path}")
-    graphs = instance_set(plan)
     method = cfg.method.value
     names, teach = METHODS[method]
     tick = time.perf_counter()
-    test = labels(graphs["test"], env.best_time_limit, cfg.seed)
+    with shared_data(plan.data):  # the jobs of a sweep share one instance set: one writer at a time
+        graphs = instance_set(plan)
+        test = labels(graphs["test"], env.best_time_limit, 0)
+        labelled = labels(graphs["labelled"], env.label_time_limit, 0) if names else []
+        validation = labels(graphs["validation"], env.label_time_limit, 0) if "ilp" in names and graphs["validation"] else []
     best = {g.name: float(lab["objective"]) for g, _, lab in test}
-    labelled = labels(graphs["labelled"], env.label_time_limit, cfg.seed) if names else []
-    validation = labels(graphs["validation"], env.label_time_limit, cfg.seed) if "ilp" in names and graphs["validation"] else []
     meta["labelling_s"] = round(time.perf_counter() - tick, 2)
     views = build_views(plan)
     done = last_round(plan)
