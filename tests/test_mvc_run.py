@@ -122,3 +122,50 @@ def test_a_tampered_solution_is_refused_not_counted(mvc_run, tmp_path):
     assert bad.returncode == 2 and "Traceback" not in bad.output, bad.describe()
     (line,) = bad.stderr.strip().splitlines()
     assert str(p) in line and "never counted" in line
+
+
+#: the CLI with a kill -9 of itself when the N-th solution file of round 1 is about to be written
+KILLER = """
+import os, signal, sys
+from copier_run.combinatorial import mvc
+_write, count = mvc.write_solution, [0]
+def write_solution(path, *args, **kwargs):
+    if "round_1" in str(path):
+        count[0] += 1
+        if count[0] == int(os.environ["COPIER_TEST_KILL_AT"]):
+            os.kill(os.getpid(), signal.SIGKILL)
+    return _write(path, *args, **kwargs)
+mvc.write_solution = write_solution
+from copier_run.cli import entry
+sys.argv[0] = "copier-run"
+entry()
+"""
+
+
+def test_killed_mid_round_resumes_at_its_instance_and_matches_an_uninterrupted_run(mvc_run, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from test_cli import child_env
+
+    r0, ref_stem, data = mvc_run
+    res = tmp_path / "res"
+    args = [*TINY_MVC, f"env.data_dir={data.parent.parent}", f"results_dir={res}"]
+    p = subprocess.run([sys.executable, "-c", KILLER, *args], cwd=tmp_path, capture_output=True, text=True,
+                       env={**child_env(), "COPIER_TEST_KILL_AT": "3"}, timeout=600)
+    assert p.returncode == -signal.SIGKILL, p.stderr[-2000:]
+    stem = res / "mvc" / "20-40" / "copier" / "seed_0"
+    before = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
+    assert len([q for q in before if "round_1" in str(q)]) == 2  # killed before the third
+    ok(run_cli(tmp_path, *args))
+    after = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
+    assert all(after[q] == t for q, t in before.items()), "a solution on disk was solved again"
+
+    def table(path):
+        with open(path, newline="") as f:
+            return [(row["round"], row["split"], row["graph"], row["method"], row["objective"], row["nodes"], row["gap"])
+                    for row in csv.DictReader(f)]
+
+    assert table(stem.with_suffix(".csv")) == table(ref_stem.with_suffix(".csv"))

@@ -32,7 +32,7 @@ import math
 import shutil
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -169,6 +169,7 @@ def solve_or_load(plan: MvcPlan, rnd: int, method: str, inst: Graph, solve) -> R
             raise RunError(f"{path}: {exc}; an invalid solution is never counted: delete it or use overwrite=true") from None
         return Result(inst.name, method, float(d["objective"]), d["cover"], d.get("nodes", 0), d.get("seconds", 0.0))
     r = solve()
+    r = replace(r, seconds=round(r.seconds, 4))  # as the file keeps it: rebuilt rows come out the same
     if r.feasible:
         path.parent.mkdir(parents=True, exist_ok=True)
         mvc.write_solution(path, inst.name, method, inst.G, r.solution)
@@ -339,7 +340,8 @@ def train(plan: MvcPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolv
         if len(per) > 1:  # the practical "Final": the better view on each graph
             top = min((r for r in per if r.feasible), key=lambda r: r.objective, default=None)
             if top is not None:
-                test_results.append(Result(g.name, "final", top.objective, top.solution, sum(r.nodes for r in per), sum(r.seconds for r in per)))
+                test_results.append(Result(g.name, "final", top.objective, top.solution, sum(r.nodes for r in per),
+                                           round(sum(r.seconds for r in per), 4)))
     rows += rows_of(test_results, final_round, "test", best)
     write_csv(csv_path, rows)
     wall = time.perf_counter() - t0

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import networkx as nx
+import torch as th
 
 from copier_run.combinatorial import mvc, nodesel, ranknet
 from copier_run.combinatorial.cotrain import Result
@@ -76,12 +77,13 @@ class GraphView:
             self.learner.train(self.graphs, self.steps_per_round, k)
 
     def save(self, path: Path) -> None:
-        self.learner.save(path)
+        # The whole learner (networks, optimisers, replay and demonstration buffers, RNG): a
+        # resumed run continues exactly where the saved round ended.
+        th.save({"learner": self.learner, "graphs": self.graphs}, path)
 
     def load(self, path: Path) -> None:
-        from copier_run.combinatorial import s2v
-
-        self.learner = s2v.S2VLearner.load(path)
+        state = th.load(path, weights_only=False)
+        self.learner, self.graphs = state["learner"], state["graphs"]
 
 
 class IlpView:
@@ -132,12 +134,12 @@ class IlpView:
         self.train([(inst, d.solution) for inst, d in demos])
 
     def save(self, path: Path) -> None:
-        if self.model is not None:
-            self.model.save(path)
+        # The ranking model and DAgger's aggregated pairs (a resumed run keeps aggregating them).
+        th.save({"model": self.model, "examples": self.examples}, path)
 
     def load(self, path: Path) -> None:
-        if Path(path).exists():
-            self.model = ranknet.RankNet.load(path)
+        state = th.load(path, weights_only=False)
+        self.model, self.examples = state["model"], state["examples"]
 
 
 def scip_default(inst: Graph, node_budget: int, seed: int) -> Result:
