@@ -57,6 +57,10 @@ reproduce-mvc: install
 	    method=$(MVC_METHODS) seed=0 results_dir=results
 	$(MAKE) table-mvc fig-mvc
 
+# The learned node selector against SCIP's default (results/bench/nodesel.csv) and S2V-DQN's cover time.
+bench-mvc: install
+	$(PY) scripts/bench_mvc.py --out results/bench
+
 table-mvc: install
 	$(PY) scripts/mvc_table.py --results results --out results/tables
 

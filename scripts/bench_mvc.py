@@ -1,0 +1,76 @@
+"""MVC benchmark (``make bench-mvc``): the learned node selector's cost, and S2V-DQN's cover time.
+
+1. ``results/bench/nodesel.csv`` (selector, instance, nodes, seconds): SCIP's default node selection
+   and the RankNet selector (policy mode, trained by DAgger on separate graphs) on the same
+   100-200-vertex ER(0.15) vertex-cover ILPs at the same node budget; their nodes per second.
+2. ``results/bench/s2v.csv`` (vertices, edges, seconds, cover): one greedy S2V-DQN cover (an
+   untrained network: the cost of acting does not depend on the weights) on graphs of 100, 200
+   and 500 vertices.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import networkx as nx
+import torch as th
+
+from copier_run.combinatorial import mvc, nodesel, s2v
+
+
+def graph(n: int, seed: int) -> nx.Graph:
+    return nx.erdos_renyi_graph(n, mvc.EDGE_PROB, seed=seed)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="bench_mvc", description=__doc__.splitlines()[0])
+    p.add_argument("--graphs", type=int, default=10, help="benchmark graphs (100-200 vertices)")
+    p.add_argument("--train", type=int, default=4, help="DAgger training graphs")
+    p.add_argument("--budget", type=int, default=100, help="node budget per solve")
+    p.add_argument("--out", type=Path, default=Path("results/bench"))
+    a = p.parse_args(argv)
+    th.set_num_threads(1)
+    rows = []
+    train = [graph(100 + 25 * i, 10_000 + i) for i in range(a.train)]
+    targets = [mvc.cover_to_assignment(G, mvc.solve_scip(G, node_limit=2000).cover) for G in train]
+    net = nodesel.dagger([lambda G=G: mvc.build_ilp(G)[0] for G in train], targets, a.budget, passes=2).ranknet
+    for i in range(a.graphs):
+        G = graph(100 + (i * 100) // max(a.graphs - 1, 1), i)
+        for name in ("scip_default", "ranknet"):
+            sel = nodesel.RankedNodesel("policy", ranknet=net) if name == "ranknet" else None
+            res = nodesel.solve_with_selector(mvc.build_ilp(G)[0], sel, a.budget, 0)
+            mvc.check_cover(G, mvc.assignment_to_cover(res.assignment))
+            rows.append({"selector": name, "instance": f"er_{G.number_of_nodes()}_{i}", "nodes": res.nodes,
+                         "seconds": round(res.seconds, 4), "objective": res.objective})
+    a.out.mkdir(parents=True, exist_ok=True)
+    with open(a.out / "nodesel.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    rate = {s: sum(r["nodes"] for r in rows if r["selector"] == s) / sum(r["seconds"] for r in rows if r["selector"] == s)
+            for s in ("scip_default", "ranknet")}
+    print(f"nodes/s: scip_default {rate['scip_default']:.1f}, ranknet {rate['ranknet']:.1f} "
+          f"(ratio {rate['ranknet'] / rate['scip_default']:.2f})")
+    learner = s2v.S2VLearner()
+    srows = []
+    for n in (100, 200, 500):
+        G = graph(n, n)
+        tick = time.perf_counter()
+        order = learner.greedy_cover(G)
+        sec = time.perf_counter() - tick
+        mvc.check_cover(G, set(order))
+        srows.append({"vertices": n, "edges": G.number_of_edges(), "seconds": round(sec, 4), "cover": len(order)})
+        print(f"s2v cover of {n} vertices / {G.number_of_edges()} edges: {sec:.2f} s")
+    with open(a.out / "s2v.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(srows[0]))
+        w.writeheader()
+        w.writerows(srows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
