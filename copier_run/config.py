@@ -205,7 +205,7 @@ class DiagnosticsConfig:
 
 @dataclass
 class RunConfig:
-    #: typed by its group option's schema (control_schema or mvc_schema, in configs/env/*.yaml)
+    #: typed by its group option's schema (schema/env: control or mvc, named in configs/env/*.yaml)
     env: Any = MISSING
     views: ViewsConfig = field(default_factory=ViewsConfig)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
@@ -303,5 +303,5 @@ def register() -> None:
     cs = ConfigStore.instance()
     # The root schema types every key but ``env``; each env group file names its family's schema.
     cs.store(name="run_schema", node=RunConfig)
-    cs.store(group="env", name="control_schema", node=EnvConfig)
-    cs.store(group="env", name="mvc_schema", node=MvcEnvConfig)
+    cs.store(group="schema/env", name="control", node=EnvConfig)
+    cs.store(group="schema/env", name="mvc", node=MvcEnvConfig)

@@ -1,6 +1,6 @@
 # Acrobot swing-up, discrete actions. Paper split: A drops coordinate 0, B drops coordinate 1.
 defaults:
-  - control_schema   # copier_run/config.py EnvConfig
+  - /schema/env@_here_: control   # typed by copier_run/config.py EnvConfig
   - _self_
 
 id: Acrobot-v1

@@ -1,6 +1,6 @@
 # Any gymnasium id with a flat Box observation: copier-run env=gym env.id=Pendulum-v1
 defaults:
-  - control_schema   # copier_run/config.py EnvConfig
+  - /schema/env@_here_: control   # typed by copier_run/config.py EnvConfig
   - _self_
 
 id: ???

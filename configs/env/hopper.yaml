@@ -1,6 +1,6 @@
 # MuJoCo Hopper, continuous actions. Paper split: A drops the even indices, B the odd ones.
 defaults:
-  - control_schema   # copier_run/config.py EnvConfig
+  - /schema/env@_here_: control   # typed by copier_run/config.py EnvConfig
   - _self_
 
 id: Hopper-v5

@@ -1,7 +1,7 @@
 # Minimum vertex cover (Section 6.2): Erdos-Renyi graphs, p = 0.15, a graph view and an ILP view.
 # The env group picks the experiment family; its learners are the graph_learner and ilp_learner groups.
 defaults:
-  - mvc_schema                               # copier_run/config.py MvcEnvConfig
+  - /schema/env@_here_: mvc                   # typed by copier_run/config.py MvcEnvConfig
   - /graph_learner@_global_.graph_learner: s2v
   - /ilp_learner@_global_.ilp_learner: ranknet
   - _self_

@@ -22,6 +22,7 @@ template: |
   == Config groups (group=option) ==
   $APP_CONFIG_GROUPS
   hydra/launcher: basic, joblib, submitit_local, submitit_slurm, ray (after make install-ray)
+  (schema/env types the env files; graph_learner and ilp_learner belong to env=mvc)
 
   == Main keys (key=value) ==
   method=copier|single|union|full    CoPiEr, or a baseline of the paper
