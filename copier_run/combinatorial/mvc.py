@@ -199,6 +199,8 @@ def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | N
                 or not math.isfinite(time_limit) or time_limit <= 0):
             raise ValueError(f"time_limit={time_limit!r}: must be a positive number of seconds")
         m.setParam("limits/time", float(time_limit))
+        # CPU seconds, not wall seconds: a label then depends less on what else the machine runs
+        m.setParam("timing/clocktype", 1)
     m.optimize()
     status, nodes, seconds = m.getStatus(), m.getNNodes(), m.getSolvingTime()
     if m.getNSols() == 0:
