@@ -98,6 +98,7 @@ class MvcEnvConfig:
     rounds: int = 4  # co-training rounds; round r adds unlabelled batch r
     label_time_limit: float = 60.0  # SCIP seconds per labelled graph (the paper: Gurobi, 1 hour)
     best_time_limit: float = 120.0  # SCIP seconds per test graph for its best-known objective
+    label_jobs: int = 2  # labelling processes at once (one single-threaded SCIP each)
     data_dir: str = "data/mvc"  # the graph and label cache (plain files)
     lam: float = 1.0  # weight of the demonstrations' loss (top-level ``lam`` refers to it)
 

@@ -77,7 +77,7 @@ def make_mvc_plan(cfg) -> MvcPlan:
         raise ConfigError("method", method, f"does not apply to env=mvc; choose one of {', '.join(METHODS)}")
     if env.scale not in mvc.SCALES:
         raise ConfigError("env.scale", env.scale, f"choose one of {', '.join(mvc.SCALES)}")
-    for key, lo, hi in (("node_budget", 1, 10**7), ("rounds", 1, 1000), ("instance_seed", 0, 2**31 - 1)):
+    for key, lo, hi in (("node_budget", 1, 10**7), ("rounds", 1, 1000), ("instance_seed", 0, 2**31 - 1), ("label_jobs", 1, 256)):
         if not lo <= env[key] <= hi:
             raise ConfigError(f"env.{key}", env[key], f"must lie in [{lo}, {hi}]")
     for key in ("labelled", "unlabelled", "validation", "test"):
@@ -130,9 +130,18 @@ def instance_set(plan: MvcPlan) -> dict[str, list[Graph]]:
     return {split: [Graph.read(p) for p in ps] for split, ps in paths.items()}
 
 
-def labels(graphs: list[Graph], time_limit: float, seed: int) -> list[tuple[Graph, list[int], dict]]:
-    """(graph, cover, label) per graph: SCIP's best cover within the limit (cached beside the graph)."""
-    mvc.label_graphs([g.path for g in graphs], time_limit, seed)
+def labels(graphs: list[Graph], time_limit: float, seed: int, jobs: int = 1) -> list[tuple[Graph, list[int], dict]]:
+    """(graph, cover, label) per graph: SCIP's best cover within the limit (cached beside the graph).
+
+    Missing labels are solved in ``jobs`` processes at once (one single-threaded SCIP each); every
+    graph has its own label file, so the processes never write the same file.
+    """
+    missing = [g.path for g in graphs if not mvc.label_path(g.path).exists()]
+    if jobs > 1 and len(missing) > 1:
+        from joblib import Parallel, delayed
+
+        Parallel(n_jobs=jobs)(delayed(mvc.label_graphs)([p], time_limit, seed) for p in missing)
+    mvc.label_graphs([g.path for g in graphs], time_limit, seed)  # re-checks every label, solves none left
     out = []
     for g in graphs:
         lab = mvc.read_label(mvc.label_path(g.path), g.G)
@@ -290,9 +299,10 @@ def train(plan: MvcPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolv
     tick = time.perf_counter()
     with shared_data(plan.data):  # the jobs of a sweep share one instance set: one writer at a time
         graphs = instance_set(plan)
-        test = labels(graphs["test"], env.best_time_limit, 0)
-        labelled = labels(graphs["labelled"], env.label_time_limit, 0) if names else []
-        validation = labels(graphs["validation"], env.label_time_limit, 0) if "ilp" in names and graphs["validation"] else []
+        jobs = env.label_jobs
+        test = labels(graphs["test"], env.best_time_limit, 0, jobs)
+        labelled = labels(graphs["labelled"], env.label_time_limit, 0, jobs) if names else []
+        validation = labels(graphs["validation"], env.label_time_limit, 0, jobs) if "ilp" in names and graphs["validation"] else []
     best = {g.name: float(lab["objective"]) for g, _, lab in test}
     meta["labelling_s"] = round(time.perf_counter() - tick, 2)
     views = build_views(plan)
