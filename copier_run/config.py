@@ -26,6 +26,7 @@ class Method(str, Enum):
     retrospective = "retrospective"  # env=mvc: the ILP view imitating its own best solutions
     scip = "scip"  # env=mvc: SCIP's default node selection at the same node budget
     approx = "approx"  # env=mvc: the 2-approximation (a floor)
+    gurobi = "gurobi"  # env=mvc: Gurobi at the same node budget (optional gurobipy, size-limited licence)
 
 
 class ExchangeMode(str, Enum):

@@ -32,6 +32,7 @@ LABELS = [
     (("single", "ilp"), "ILP (DAgger)"),
     (("retrospective", "ilp"), "ILP (Retrospective Imitation)"),
     (("scip", "scip"), "SCIP (same node budget)"),
+    (("gurobi", "gurobi"), "Gurobi (same node budget)"),
     (("approx", "approx"), "2-approximation"),
 ]
 COLUMNS = ["scale", "method", "mean", "std", "n", "iqm", "ci_low", "ci_high", "primal_gap_mean"]

@@ -169,3 +169,20 @@ def test_killed_mid_round_resumes_at_its_instance_and_matches_an_uninterrupted_r
                     for row in csv.DictReader(f)]
 
     assert table(stem.with_suffix(".csv")) == table(ref_stem.with_suffix(".csv"))
+
+
+def test_gurobi_at_the_same_node_budget_gives_checked_covers(tmp_path, mvc_run):
+    pytest.importorskip("gurobipy", reason="gurobipy not installed: pip install -c constraints.txt -e '.[gurobi]'")
+    r0, _, data = mvc_run
+    r = ok(run_cli(tmp_path, *TINY_MVC, "method=gurobi", f"env.data_dir={data.parent.parent}"))
+    stem = tmp_path / "res" / "mvc" / "20-40" / "gurobi" / "seed_0"
+    with open(stem.with_suffix(".csv"), newline="") as f:
+        rows = [row for row in csv.DictReader(f) if row["split"] == "test"]
+    assert {row["method"] for row in rows} == {"gurobi"} and len(rows) == 3
+    for row in rows:
+        sol = json.loads((stem.with_suffix(".solutions") / "round_2" / "gurobi" / f"{row['graph']}.json").read_text())
+        cover = set(sol["cover"])
+        assert all(u in cover or v in cover for u, v in edges_of(next(data.rglob(f"{row['graph']}.edgelist"))))
+        label = json.loads(next(data.rglob(f"{row['graph']}.label.json")).read_text())
+        if label["gap"] == 0:  # SCIP proved this optimum: nothing can be smaller
+            assert float(row["objective"]) >= label["objective"]

@@ -42,7 +42,7 @@ from omegaconf import OmegaConf
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import mvc
 from copier_run.combinatorial.cotrain import Result, cotrain_round
-from copier_run.combinatorial.mvc_views import Graph, GraphView, IlpView, scip_default, two_approx
+from copier_run.combinatorial.mvc_views import DoesNotFit, Graph, GraphView, IlpView, gurobi, scip_default, two_approx
 from copier_run.errors import ConfigError, RunError
 from copier_run.records import _atomic_write, metadata_dict, write_json, write_text
 from copier_run.runlock import RunLock, RunLocked
@@ -55,6 +55,7 @@ METHODS = {
     "retrospective": (("ilp",), "self"),
     "scip": ((), "none"),
     "approx": ((), "none"),
+    "gurobi": ((), "none"),
 }
 MARKER = "COMPLETE"
 
@@ -115,6 +116,11 @@ def make_mvc_plan(cfg) -> MvcPlan:
         raise ConfigError("ilp_learner.learning_rate", il.learning_rate, "must be a finite number > 0")
     if not il.hidden or any(not 1 <= w <= 65536 for w in il.hidden):
         raise ConfigError("ilp_learner.hidden", list(il.hidden), "needs 1 or more layers of 1 to 65536 units")
+    if method == "gurobi":
+        try:
+            import gurobipy  # noqa: F401
+        except ImportError:
+            raise ConfigError("method", method, "gurobipy is not installed (pip install -c constraints.txt gurobipy==14.0.0)") from None
     stem = Path(cfg.results_dir) / "mvc" / env.scale / method / f"seed_{cfg.seed}"
     data = Path(env.data_dir) / env.scale / f"instances_{env.instance_seed}"
     return MvcPlan(cfg, stem, data)
@@ -346,6 +352,12 @@ def train(plan: MvcPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolv
             per.append(solve_or_load(plan, final_round, "scip", g, lambda g=g: scip_default(g, env.node_budget, cfg.seed)))
         if method == "approx":
             per.append(solve_or_load(plan, final_round, "approx", g, lambda g=g: two_approx(g)))
+        if method == "gurobi":
+            try:
+                per.append(solve_or_load(plan, final_round, "gurobi", g, lambda g=g: gurobi(g, env.node_budget, cfg.seed)))
+            except DoesNotFit as exc:
+                meta.setdefault("skipped", []).append(str(exc))
+                say(f"skipped: {exc}")
         test_results += per
         if len(per) > 1:  # the practical "Final": the better view on each graph
             top = min((r for r in per if r.feasible), key=lambda r: r.objective, default=None)
