@@ -311,6 +311,7 @@ def train(plan: MvcPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolv
         validation = labels(graphs["validation"], env.label_time_limit, 0, jobs) if "ilp" in names and graphs["validation"] else []
     best = {g.name: float(lab["objective"]) for g, _, lab in test}
     meta["labelling_s"] = round(time.perf_counter() - tick, 2)
+    say(f"labels ready ({meta['labelling_s']:.0f} s)")
     views = build_views(plan)
     done = last_round(plan)
     rows: list[dict] = []
@@ -327,6 +328,7 @@ def train(plan: MvcPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolv
             v.pretrain([(g, c) for g, c, _ in labelled])
         save_models(plan, 0, views)
         done = 0
+        say(f"round 0 (pretraining on the labelled graphs) done ({time.perf_counter() - t0:.0f} s)")
     batches = instlib.unlabelled_batches(graphs["unlabelled"], env.rounds) if graphs["unlabelled"] else [[]] * env.rounds
     for rnd in range(1, env.rounds + 1):
         batch = batches[rnd - 1]
