@@ -272,13 +272,14 @@ def read_label(path: str | os.PathLike, G: nx.Graph | None = None) -> dict:
 
 
 def write_solution(path: str | os.PathLike, graph_name: str, method: str, G: nx.Graph,
-                   cover: Iterable[int]) -> None:
-    """Check `cover` on G, then write {graph, method, cover (sorted), objective} atomically.
+                   cover: Iterable[int], extra: dict | None = None) -> None:
+    """Check `cover` on G, then write {graph, method, cover (sorted), objective} atomically,
+    with `extra` fields (e.g. the solve's nodes and seconds) beside them.
     Nothing is written if the check fails."""
     if G.graph.get("name") is not None and graph_name != G.graph["name"]:
         raise InvalidSolution(f"solution named for graph {graph_name!r} but given graph {G.graph['name']!r}")
     chosen = check_cover(G, cover)
-    record = {"graph": graph_name, "method": method, "cover": sorted(chosen), "objective": len(chosen)}
+    record = {**(extra or {}), "graph": graph_name, "method": method, "cover": sorted(chosen), "objective": len(chosen)}
     atomic_write_text(path, json.dumps(record) + "\n")
 
 

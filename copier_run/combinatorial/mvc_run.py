@@ -44,7 +44,8 @@ from copier_run.combinatorial import mvc
 from copier_run.combinatorial.cotrain import Result, cotrain_round
 from copier_run.combinatorial.mvc_views import DoesNotFit, Graph, GraphView, IlpView, gurobi, scip_default, two_approx
 from copier_run.errors import ConfigError, RunError
-from copier_run.records import _atomic_write, metadata_dict, write_json, write_text
+from copier_run.config import RUNTIME_KEYS
+from copier_run.records import _atomic_write, diff_configs, metadata_dict, write_json, write_text
 from copier_run.runlock import RunLock, RunLocked
 
 COLUMNS = ["round", "split", "graph", "method", "objective", "nodes", "seconds", "gap"]
@@ -187,10 +188,7 @@ def solve_or_load(plan: MvcPlan, rnd: int, method: str, inst: Graph, solve) -> R
     r = replace(r, seconds=round(r.seconds, 4))  # as the file keeps it: rebuilt rows come out the same
     if r.feasible:
         path.parent.mkdir(parents=True, exist_ok=True)
-        mvc.write_solution(path, inst.name, method, inst.G, r.solution)
-        data = json.loads(path.read_text())  # add the solve's cost beside the checked cover
-        data.update(nodes=r.nodes, seconds=round(r.seconds, 4))
-        _atomic_write(path, json.dumps(data, sort_keys=True) + "\n")
+        mvc.write_solution(path, inst.name, method, inst.G, r.solution, extra={"nodes": r.nodes, "seconds": r.seconds})
     return r
 
 
@@ -255,7 +253,7 @@ def run(plan: MvcPlan, multirun: bool = False) -> str:
     stem = plan.stem
     meta_path, cfg_path, csv_path = stem.with_suffix(".json"), stem.with_suffix(".yaml"), stem.with_suffix(".csv")
     resolved = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
-    comparable = {k: v for k, v in resolved.items() if k not in ("overwrite", "quiet", "results_dir", "torch_threads", "logger", "checkpoint_every")}
+    comparable = {k: v for k, v in resolved.items() if k not in RUNTIME_KEYS}
     lock = RunLock(stem.with_suffix(".lock"))
     holder = lock.held_elsewhere()
     if holder:
@@ -265,10 +263,9 @@ def run(plan: MvcPlan, multirun: bool = False) -> str:
         raise RunError(f"{stem.parent} is in use: {stem.name} is held by {holder}; wait for it or stop it")
     if cfg_path.exists() and not cfg.overwrite:
         old = OmegaConf.to_container(OmegaConf.load(cfg_path))
-        old = {k: v for k, v in old.items() if k in comparable}
-        if old != comparable:
-            diff = sorted(k for k in set(old) | set(comparable) if old.get(k) != comparable.get(k))
-            raise ConfigError("results_dir", cfg.results_dir, f"{csv_path} holds a run of a different config (keys {', '.join(diff)}); use overwrite=true or another results_dir")
+        diffs = diff_configs({k: v for k, v in old.items() if k not in RUNTIME_KEYS}, comparable)
+        if diffs:
+            raise ConfigError("results_dir", cfg.results_dir, f"{csv_path} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir")
         if meta_path.exists() and json.loads(meta_path.read_text()).get("status") == "complete":
             if not cfg.quiet:
                 print(f"complete: {csv_path} already holds this run; skipping")
