@@ -51,10 +51,10 @@ smoke-mvc: install
 	    results_dir=results/runs/mvc-smoke
 	$(PY) scripts/mvc_table.py --results results/runs/mvc-smoke --out results/runs/mvc-smoke/tables
 
-# The 100-200 scale with the paper's split sizes and 4 rounds (not yet committed: see README).
+# Figure 5 at the 100-200 scale (configs/experiment/mvc_figure5.yaml); gurobi joins when installed.
+MVC_ALL := $(MVC_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo ,gurobi)
 reproduce-mvc: install
-	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=mvc env.scale=100-200 env.node_budget=100 \
-	    method=$(MVC_METHODS) seed=0 results_dir=results
+	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 method=$(MVC_ALL)
 	$(MAKE) table-mvc fig-mvc
 
 # The learned node selector against SCIP's default (results/bench/nodesel.csv) and S2V-DQN's cover time.

@@ -333,6 +333,10 @@ def test_labels_written_cached_and_rechecked(tmp_path):
     assert mvc.label_graphs(paths, time_limit=10) == labels
     assert [p.stat().st_mtime_ns for p in (labels[0], labels[2])] == [mtimes[0], mtimes[2]]
     assert labels[1].exists()
+    # another time limit is another label: only then is a cached label solved again
+    mvc.label_graphs(paths[:1], time_limit=7)
+    assert labels[0].stat().st_mtime_ns != mtimes[0] and json.loads(labels[0].read_text())["time_limit"] == 7
+    assert labels[2].stat().st_mtime_ns == mtimes[2]
 
     # tamper: drop the first vertex of a cover (a minimum cover minus a vertex is never a cover)
     rec = json.loads(labels[0].read_text())
@@ -342,7 +346,7 @@ def test_labels_written_cached_and_rechecked(tmp_path):
     with pytest.raises(InvalidSolution, match="labelled_000"):
         mvc.read_label(labels[0])
     with pytest.raises(InvalidSolution):
-        mvc.label_graphs(paths, time_limit=10)  # the cache re-checks what it skips
+        mvc.label_graphs(paths[:1], time_limit=7)  # the cache re-checks what it skips
 
     # tamper: a valid cover with a wrong objective
     rec = json.loads(labels[2].read_text())

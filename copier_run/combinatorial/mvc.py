@@ -224,7 +224,8 @@ def label_graphs(paths: Sequence[str | os.PathLike], time_limit: float, seed: in
 
     Writes ``<name>.label.json`` = {graph, cover (sorted), objective, gap, seconds, status,
     nodes, time_limit} atomically. A graph whose label exists is skipped after re-checking
-    that label (`read_label`), so a killed labelling resumes where it stopped. Used for the
+    that label (`read_label`), so a killed labelling resumes where it stopped; a label made
+    with another time limit is solved again (a label is a function of its graph and limit). Used for the
     labelled split (the paper's expert: Gurobi, 1 h) and for the test set's best-known
     objectives with a longer limit. Raises RuntimeError if SCIP finds no cover in time.
     """
@@ -232,7 +233,7 @@ def label_graphs(paths: Sequence[str | os.PathLike], time_limit: float, seed: in
     for gp in map(Path, paths):
         lp = label_path(gp)
         G = read_graph(gp)
-        if lp.exists():
+        if label_is_current(lp, time_limit):
             read_label(lp, G)
         else:
             s = solve_scip(G, time_limit=time_limit, seed=seed)
@@ -259,6 +260,17 @@ def _checked_record(path: Path, record: dict, G: nx.Graph) -> dict:
     if record["objective"] != len(cover):
         raise InvalidSolution(f"{path}: objective {record['objective']!r} but the cover has {len(cover)} vertices")
     return record
+
+
+def label_is_current(path: str | os.PathLike, time_limit: float) -> bool:
+    """Whether a label file exists and was made with `time_limit` seconds."""
+    path = Path(path)
+    if not path.exists():
+        return False
+    try:
+        return float(json.loads(path.read_text()).get("time_limit")) == float(time_limit)
+    except (ValueError, TypeError):  # unreadable: read_label names the defect when it is read
+        return True
 
 
 def read_label(path: str | os.PathLike, G: nx.Graph | None = None) -> dict:

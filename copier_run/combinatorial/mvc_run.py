@@ -143,7 +143,7 @@ def labels(graphs: list[Graph], time_limit: float, seed: int, jobs: int = 1) -> 
     Missing labels are solved in ``jobs`` processes at once (one single-threaded SCIP each); every
     graph has its own label file, so the processes never write the same file.
     """
-    missing = [g.path for g in graphs if not mvc.label_path(g.path).exists()]
+    missing = [g.path for g in graphs if not mvc.label_is_current(mvc.label_path(g.path), time_limit)]
     if jobs > 1 and len(missing) > 1:
         from joblib import Parallel, delayed
 

@@ -1,0 +1,31 @@
+# @package _global_
+# Figure 5 at the 100-200 scale: the paper's split sizes (15 labelled, 60 unlabelled in 4 rounds of
+# 15, 30 validation, 45 test) and the original code's node budget for this scale (100 nodes).
+#   copier-run -m env=mvc experiment=mvc_figure5 method=copier,single,retrospective,scip,approx
+# (`make reproduce-mvc` adds gurobi when gurobipy is installed.)
+# Departures from the defaults, to fit about an hour on 2 cores (measured: README, "Minimum vertex cover"):
+# - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120);
+# - S2V-DQN: 1000 DQN steps per round (default 2000), epsilon annealed over the run's 4000 steps
+#   (default 20000, which would leave epsilon near 0.8 at the end of so short a run).
+# The graphs and their labels live beside the records (results/mvc/100-200/instances_0) and are
+# committed with them, so the committed run can be re-checked without relabelling.
+defaults:
+  - override /hydra/launcher: joblib
+
+env:
+  scale: 100-200
+  node_budget: 100
+  rounds: 4
+  label_time_limit: 10
+  best_time_limit: 20
+  data_dir: results/mvc
+graph_learner:
+  steps_per_round: 1000
+  eps_steps: 4000
+results_dir: results
+seed: 0
+quiet: false
+
+hydra:
+  launcher:
+    n_jobs: 2   # one method per core; SCIP single-threaded, one torch thread per job
