@@ -30,10 +30,10 @@ def main(cfg: DictConfig) -> str:
     multirun = hc.mode == RunMode.MULTIRUN
     try:
         plan = make_plan(cfg, list(hc.overrides.task))
-        if getattr(plan, "family", "control") == "mvc":
-            from copier_run.combinatorial.mvc_run import run as run_mvc
+        if getattr(plan, "family", "control") != "control":
+            from copier_run.combinatorial.experiment import run as run_combinatorial
 
-            return run_mvc(plan, multirun=multirun)
+            return run_combinatorial(plan, multirun=multirun)
         return run(plan, multirun=multirun)
     except RunError as exc:
         if multirun:  # one job's problem: say it, and let the sweep's other jobs run

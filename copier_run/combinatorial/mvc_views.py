@@ -19,7 +19,9 @@ from pathlib import Path
 import networkx as nx
 import torch as th
 
-from copier_run.combinatorial import mvc, nodesel, ranknet
+from copier_run.combinatorial import mvc, nodesel
+from copier_run.combinatorial.bnb_view import BnbView
+from copier_run.combinatorial.experiment import DoesNotFit
 from copier_run.combinatorial.cotrain import Result
 
 
@@ -86,60 +88,17 @@ class GraphView:
         self.learner, self.graphs = state["learner"], state["graphs"]
 
 
-class IlpView:
-    name = "ilp"
+def _decode_cover(inst: Graph, res: nodesel.SolveResult, method: str) -> Result:
+    cover = mvc.assignment_to_cover(res.assignment) if res.assignment is not None else None
+    return checked(inst, method, cover, res.nodes, res.seconds)
+
+
+class IlpView(BnbView):
+    """The ILP view: a demonstration cover becomes the oracle's target assignment."""
 
     def __init__(self, cfg, seed: int, node_budget: int):
-        self.cfg, self.seed, self.node_budget = cfg, seed, node_budget
-        self.config = ranknet.RankNetConfig(hidden=tuple(cfg.hidden), lr=cfg.learning_rate, max_epochs=cfg.epochs,
-                                            patience=cfg.patience, seed=seed)
-        self.model: ranknet.RankNet | None = None
-        self.examples = None  # DAgger's aggregated pairs, over passes and rounds
-        self.val: tuple[list, list] = ([], [])
-
-    def _builders(self, insts: list[Graph]):
-        return [lambda G=i.G: mvc.build_ilp(G, self.seed)[0] for i in insts]
-
-    def train(self, pairs: list[tuple[Graph, list[int]]]) -> None:
-        """DAgger on these (instance, target cover) pairs, aggregating onto earlier examples."""
-        if not pairs:
-            return
-        insts = [i for i, _ in pairs]
-        targets = [mvc.cover_to_assignment(i.G, c) for i, c in pairs]
-        vb, vt = self.val
-        try:
-            out = nodesel.dagger(self._builders(insts), targets, self.node_budget, passes=self.cfg.passes,
-                                 beta=self.cfg.beta, examples=self.examples, val_instances=vb or None,
-                                 val_targets=vt or None, config=self.config, seed=self.seed)
-        except ValueError as exc:
-            if "no training pairs" not in str(exc):
-                raise
-            return  # every solve ended at the root (small graphs): nothing to rank, keep the model
-        self.model, self.examples = out.ranknet, out.examples
-
-    def set_validation(self, pairs: list[tuple[Graph, list[int]]]) -> None:
-        self.val = (self._builders([i for i, _ in pairs]), [mvc.cover_to_assignment(i.G, c) for i, c in pairs])
-
-    def pretrain(self, labelled: list[tuple[Graph, list[int]]]) -> None:
-        self.train(labelled)
-
-    def solve(self, inst: Graph) -> Result:
-        model, _ = mvc.build_ilp(inst.G, self.seed)
-        sel = nodesel.RankedNodesel("policy", ranknet=self.model, seed=self.seed) if self.model else None
-        res = nodesel.solve_with_selector(model, sel, self.node_budget, self.seed)
-        cover = mvc.assignment_to_cover(res.assignment) if res.assignment is not None else None
-        return checked(inst, self.name, cover, res.nodes, res.seconds)
-
-    def learn(self, demos: list[tuple[Graph, Result]], k: int, instances: list[Graph]) -> None:
-        self.train([(inst, d.solution) for inst, d in demos])
-
-    def save(self, path: Path) -> None:
-        # The ranking model and DAgger's aggregated pairs (a resumed run keeps aggregating them).
-        th.save({"model": self.model, "examples": self.examples}, path)
-
-    def load(self, path: Path) -> None:
-        state = th.load(path, weights_only=False)
-        self.model, self.examples = state["model"], state["examples"]
+        super().__init__("ilp", cfg, seed, node_budget, build=lambda inst: mvc.build_ilp(inst.G, seed)[0],
+                         to_target=lambda inst, cover: mvc.cover_to_assignment(inst.G, cover), decode=_decode_cover)
 
 
 def scip_default(inst: Graph, node_budget: int, seed: int) -> Result:
@@ -152,10 +111,6 @@ def two_approx(inst: Graph) -> Result:
     tick = time.perf_counter()
     cover = mvc.two_approx(inst.G)
     return checked(inst, "approx", cover, 0, time.perf_counter() - tick)
-
-
-class DoesNotFit(Exception):
-    """The solver's licence does not allow a model this size (the graph is skipped, with a line)."""
 
 
 def gurobi(inst: Graph, node_budget: int, seed: int) -> Result:

@@ -457,8 +457,9 @@ def dagger(
     config: RankNetConfig | None = None,
     seed: int = 0,
     extra_features: Callable[[object], Sequence[float]] | None = None,
-) -> DaggerResult:
-    """DAgger for node selection.
+) -> DaggerResult | None:
+    """DAgger for node selection (None when no pass collected a training pair: every solve
+    ended at the root, as on tiny instances, so there is nothing to rank).
 
     instances: builders returning a fresh pyscipopt Model each call; targets: their target
     assignments.  Pass 1 runs the oracle, later passes `mixed` (oracle with probability beta)
@@ -499,8 +500,8 @@ def dagger(
             objectives.append(res.objective)
         parts.extend(new_parts)
         all_ex = PairExamples.concat(parts)
-        if len(all_ex) == 0:
-            raise ValueError("no training pairs collected (did every solve finish at the root?)")
+        if len(all_ex) == 0:  # only possible in the first pass: the pairs only grow
+            return None
         ranknet = RankNet(all_ex.good.shape[1], config)
         if val is not None and len(val):
             hist = ranknet.fit(all_ex.good, all_ex.other, val.good, val.other)

@@ -1,0 +1,74 @@
+"""A view that solves its program with SCIP and learns SCIP's node selection (RankNet + DAgger).
+
+The MVC ILP view and both path-planning views (MILP, QCQP) are this class with three problem
+functions: ``build(instance) -> pyscipopt.Model`` (a fresh model per solve), ``to_target(instance,
+solution) -> {variable name: value}`` (a demonstration mapped to the oracle's target) and
+``decode(instance, SolveResult, method) -> Result`` (SCIP's best solution mapped back and checked
+by code independent of the solver). ``extra_features`` is the node-feature hook of
+``nodesel.RankedNodesel`` (the QCQP view's state-variable bounds along the node's path).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+import torch as th
+
+from copier_run.combinatorial import nodesel, ranknet
+from copier_run.combinatorial.cotrain import Result
+
+
+class BnbView:
+    def __init__(self, name: str, cfg, seed: int, node_budget: int, build: Callable[[Any], Any],
+                 to_target: Callable[[Any, Any], dict], decode: Callable[[Any, nodesel.SolveResult, str], Result],
+                 extra_features: Callable | None = None):
+        self.name, self.cfg, self.seed, self.node_budget = name, cfg, seed, node_budget
+        self.build, self.to_target, self.decode, self.extra_features = build, to_target, decode, extra_features
+        self.config = ranknet.RankNetConfig(hidden=tuple(cfg.hidden), lr=cfg.learning_rate, max_epochs=cfg.epochs,
+                                            patience=cfg.patience, seed=seed)
+        self.model: ranknet.RankNet | None = None
+        self.examples = None  # DAgger's aggregated pairs, over passes and rounds
+        self.val: tuple[list, list] = ([], [])
+
+    def _builders(self, insts: list):
+        return [lambda i=i: self.build(i) for i in insts]
+
+    def train(self, pairs: list[tuple[Any, Any]]) -> None:
+        """DAgger on these (instance, demonstration solution) pairs, aggregating onto earlier examples."""
+        if not pairs:
+            return
+        insts = [i for i, _ in pairs]
+        targets = [self.to_target(i, s) for i, s in pairs]
+        vb, vt = self.val
+        out = nodesel.dagger(self._builders(insts), targets, self.node_budget, passes=self.cfg.passes,
+                             beta=self.cfg.beta, examples=self.examples, val_instances=vb or None,
+                             val_targets=vt or None, config=self.config, seed=self.seed,
+                             extra_features=self.extra_features)
+        if out is None:  # every solve ended at the root (tiny instances): nothing to rank, keep the model
+            return
+        self.model, self.examples = out.ranknet, out.examples
+
+    def set_validation(self, pairs: list[tuple[Any, Any]]) -> None:
+        self.val = (self._builders([i for i, _ in pairs]), [self.to_target(i, s) for i, s in pairs])
+
+    def pretrain(self, labelled: list[tuple[Any, Any]]) -> None:
+        self.train(labelled)
+
+    def solve(self, inst) -> Result:
+        sel = None
+        if self.model is not None:
+            sel = nodesel.RankedNodesel("policy", ranknet=self.model, seed=self.seed, extra_features=self.extra_features)
+        res = nodesel.solve_with_selector(self.build(inst), sel, self.node_budget, self.seed)
+        return self.decode(inst, res, self.name)
+
+    def learn(self, demos: list[tuple[Any, Result]], k: int, instances: list) -> None:
+        self.train([(inst, d.solution) for inst, d in demos])
+
+    def save(self, path: Path) -> None:
+        # The ranking model and DAgger's aggregated pairs (a resumed run keeps aggregating them).
+        th.save({"model": self.model, "examples": self.examples}, path)
+
+    def load(self, path: Path) -> None:
+        state = th.load(path, weights_only=False)
+        self.model, self.examples = state["model"], state["examples"]
