@@ -3,7 +3,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install install-ray run test bench table-control fig-control reproduce-control clean
+.PHONY: install install-ray run test bench table-control fig-control reproduce-control smoke-mvc reproduce-mvc \
+	bench-mvc table-mvc fig-mvc smoke-path reproduce-path table-path fig-path clean
 
 install: $(STAMP)
 
@@ -49,7 +50,7 @@ MVC_METHODS := copier,single,retrospective,scip,approx
 smoke-mvc: install
 	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=mvc experiment=mvc_smoke method=$(MVC_METHODS) \
 	    results_dir=results/runs/mvc-smoke
-	$(PY) scripts/mvc_table.py --results results/runs/mvc-smoke --out results/runs/mvc-smoke/tables
+	$(PY) scripts/comb_table.py --family mvc --results results/runs/mvc-smoke --out results/runs/mvc-smoke/tables
 
 # Figure 5 at the 100-200 scale (configs/experiment/mvc_figure5.yaml); gurobi joins when installed.
 MVC_ALL := $(MVC_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo ,gurobi)
@@ -62,10 +63,28 @@ bench-mvc: install
 	$(PY) scripts/bench_mvc.py --out results/bench
 
 table-mvc: install
-	$(PY) scripts/mvc_table.py --results results --out results/tables
+	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables
 
 fig-mvc: install
-	$(PY) scripts/mvc_table.py --results results --out results/tables --figure results/figures/mvc.png
+	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables --figure results/figures/mvc.png
+
+# Risk-aware path planning (Section 6.3). The smoke run takes a few minutes on 2 cores.
+PATH_METHODS := copier,single,retrospective,scip
+smoke-path: install
+	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=path_planning experiment=path_smoke method=$(PATH_METHODS) \
+	    results_dir=results/runs/path-smoke
+	$(PY) scripts/comb_table.py --family path_planning --results results/runs/path-smoke --out results/runs/path-smoke/tables
+
+PATH_ALL := $(PATH_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo ,gurobi)
+reproduce-path: install
+	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure method=$(PATH_ALL)
+	$(MAKE) table-path fig-path
+
+table-path: install
+	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables
+
+fig-path: install
+	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables --figure results/figures/path.png
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -23,10 +23,10 @@ class Method(str, Enum):
     single = "single"  # one policy per view, each alone on the whole budget: "A (PG)", "B (PG)"
     union = "union"  # one policy on data from every view, missing coordinates zeroed: "A (All)"
     full = "full"  # one policy on the unsplit state: "A + B"
-    retrospective = "retrospective"  # env=mvc: the ILP view imitating its own best solutions
-    scip = "scip"  # env=mvc: SCIP's default node selection at the same node budget
+    retrospective = "retrospective"  # combinatorial: each learned view imitating its own best solutions
+    scip = "scip"  # combinatorial: SCIP's default node selection at the same node budget (the MILP for paths)
     approx = "approx"  # env=mvc: the 2-approximation (a floor)
-    gurobi = "gurobi"  # env=mvc: Gurobi at the same node budget (optional gurobipy, size-limited licence)
+    gurobi = "gurobi"  # combinatorial: Gurobi at the same node budget (optional gurobipy, size-limited licence)
 
 
 class ExchangeMode(str, Enum):
@@ -57,6 +57,7 @@ class Family(str, Enum):
 
     control = "control"  # gymnasium tasks; views are coordinate subsets (Algorithm 1, 3-5)
     mvc = "mvc"  # minimum vertex cover: a graph view and an ILP view (Algorithm 2)
+    path_planning = "path_planning"  # risk-aware path planning: a MILP view and a QCQP view (Algorithm 2)
 
 
 @dataclass
@@ -102,6 +103,39 @@ class MvcEnvConfig:
     label_jobs: int = 2  # labelling processes at once (one single-threaded SCIP each)
     data_dir: str = "data/mvc"  # the graph and label cache (plain files)
     lam: float = 1.0  # weight of the demonstrations' loss (top-level ``lam`` refers to it)
+
+
+@dataclass
+class PathSplitSizes:
+    """Maps per split: 100 training maps (labelled + unlabelled + validation) and 50 test maps."""
+
+    labelled: int = 20
+    unlabelled: int = 64
+    validation: int = 16
+    test: int = 50
+
+
+@dataclass
+class PathEnvConfig:
+    """Risk-aware path planning (Ono and Williams 2008) on maps generated from ``instance_seed``."""
+
+    family: Family = Family.path_planning
+    maps: str = "code"  # obstacle generator: code (18 squares of 0.075), appendix (10 of 0.01-0.02), smoke
+    waypoints: int = 20  # N segments from start to goal
+    directions: int = 50  # linearisation of the path length
+    sigma2: float = 1e-4  # position covariance grows by sigma2 * I per step
+    delta: float = 0.005  # risk per (waypoint, obstacle) constraint
+    big_m: float = 1e4  # the MILP's disjunctions
+    milp_node_budget: int = 500  # branch-and-bound nodes per MILP solve (the code: 500)
+    qcqp_node_budget: int = 5000  # spatial branch-and-bound nodes per QCQP solve (the code: 5000)
+    instance_seed: int = 0
+    sizes: PathSplitSizes = field(default_factory=PathSplitSizes)
+    rounds: int = 4
+    label_time_limit: float = 20.0  # SCIP CPU seconds on the MILP per labelled (and validation) map
+    best_time_limit: float = 20.0  # SCIP CPU seconds on the MILP per test map: its best-known cost
+    label_jobs: int = 2
+    data_dir: str = "data/path_planning"
+    lam: float = 1.0  # unused by the IL views (kept so that the top-level lam resolves)
 
 
 @dataclass
@@ -215,6 +249,8 @@ class RunConfig:
     learner_b: Optional[LearnerConfig] = None
     graph_learner: Optional[S2VConfig] = None  # env=mvc: the graph view's learner
     ilp_learner: Optional[RankNetConfig] = None  # env=mvc: the ILP view's learner
+    milp_learner: Optional[RankNetConfig] = None  # env=path_planning: the MILP view's learner
+    qcqp_learner: Optional[RankNetConfig] = None  # env=path_planning: the QCQP view's learner
     exchange: ExchangeConfig = field(default_factory=ExchangeConfig)
     diagnostics: DiagnosticsConfig = field(default_factory=DiagnosticsConfig)
     method: Method = Method.copier
@@ -284,13 +320,15 @@ def bool_keys(schema: type = None, prefix: str = "") -> set[str]:
 
 
 #: each family's env schema
-ENV_SCHEMAS = {Family.control.value: EnvConfig, Family.mvc.value: MvcEnvConfig}
+ENV_SCHEMAS = {Family.control.value: EnvConfig, Family.mvc.value: MvcEnvConfig,
+               Family.path_planning.value: PathEnvConfig}
 #: top-level keys and groups that belong to one family only (refused in the others)
 FAMILY_KEYS = {
     Family.control.value: ("views", "learner", "learner_a", "learner_b", "lam_schedule", "lam_final", "total_timesteps",
                            "eval_episodes", "eval_every", "eval_deterministic", "diagnostics", "exchange.mode",
                            "exchange.loss", "logger"),
     Family.mvc.value: ("graph_learner", "ilp_learner", "exchange.to"),
+    Family.path_planning.value: ("milp_learner", "qcqp_learner", "exchange.to"),
 }
 
 
@@ -307,3 +345,4 @@ def register() -> None:
     cs.store(name="run_schema", node=RunConfig)
     cs.store(group="schema/env", name="control", node=EnvConfig)
     cs.store(group="schema/env", name="mvc", node=MvcEnvConfig)
+    cs.store(group="schema/env", name="path_planning", node=PathEnvConfig)

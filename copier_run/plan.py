@@ -132,13 +132,17 @@ def check_family_keys(cfg: DictConfig, overrides) -> None:
     here = f"env={env_choice}" if env_choice else f"the {fam} family"
     for o in overrides:
         key = o.split("=", 1)[0].lstrip("+~")
+        mine = FAMILY_KEYS[fam]
         for other, keys in FAMILY_KEYS.items():
-            if other != fam and any(key == k or key.startswith(k + ".") for k in keys):
+            if other == fam or any(key == k or key.startswith(k + ".") for k in mine):
+                continue  # exchange.to belongs to both combinatorial families
+            if any(key == k or key.startswith(k + ".") for k in keys):
                 raise ConfigError(key, o.split("=", 1)[1] if "=" in o else None,
                                   f"does not apply to {here} (it belongs to the {other} family)")
-    for key in FAMILY_KEYS[Family.mvc.value]:  # groups the mvc env file selects must stay unset elsewhere
-        if fam != Family.mvc.value and "." not in key and cfg.get(key) is not None:
-            raise ConfigError(key, None, f"does not apply to {here} (it belongs to the mvc family)")
+    for other in (Family.mvc.value, Family.path_planning.value):  # groups an env file selects stay unset elsewhere
+        for key in FAMILY_KEYS[other]:
+            if fam != other and "." not in key and cfg.get(key) is not None:
+                raise ConfigError(key, None, f"does not apply to {here} (it belongs to the {other} family)")
 
 
 def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
@@ -155,6 +159,11 @@ def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
         from copier_run.combinatorial.mvc_run import make_mvc_plan
 
         return make_mvc_plan(cfg)
+    if family_of(cfg) == Family.path_planning.value:
+        check_results_dir(cfg.results_dir)
+        from copier_run.combinatorial.path_run import make_path_plan
+
+        return make_path_plan(cfg)
     if method not in CONTROL_METHODS:
         raise ConfigError("method", method, f"does not apply to a control env; choose one of {', '.join(CONTROL_METHODS)}")
     for key, (lo, hi) in INT_RANGES.items():

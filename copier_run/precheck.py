@@ -62,6 +62,8 @@ OPTIONAL_GROUPS = {
     "learner_b": "learner_b is not set: choose one first (learner_b=pg, ppo or a2c)",
     "graph_learner": "does not apply here (graph_learner belongs to env=mvc)",
     "ilp_learner": "does not apply here (ilp_learner belongs to env=mvc)",
+    "milp_learner": "does not apply here (milp_learner belongs to env=path_planning)",
+    "qcqp_learner": "does not apply here (qcqp_learner belongs to env=path_planning)",
 }
 
 

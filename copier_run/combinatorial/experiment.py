@@ -68,9 +68,9 @@ class Problem(Protocol):
 
     def baseline(self, plan, inst) -> Result: ...
 
-    def write_solution(self, path: Path, inst, r: Result) -> None: ...
+    def write_solution(self, plan, path: Path, inst, r: Result) -> None: ...
 
-    def read_solution(self, path: Path, inst, method: str) -> Result: ...
+    def read_solution(self, plan, path: Path, inst, method: str) -> Result: ...
 
     def row(self, r: Result, rnd: int, split: str, best: dict[str, float]) -> dict: ...
 
@@ -111,13 +111,13 @@ def solve_or_load(plan: CombPlan, rnd: int, method: str, inst, solve) -> Result:
     path = solution_path(plan, rnd, method, inst.name)
     if path.exists():
         try:
-            return plan.problem.read_solution(path, inst, method)
+            return plan.problem.read_solution(plan, path, inst, method)
         except (ValueError, KeyError, TypeError) as exc:
             raise RunError(f"{path}: {exc}; an invalid solution is never counted: delete it or use overwrite=true") from None
     r = solve()
     r = replace(r, seconds=round(r.seconds, 4))  # as the file keeps it: rebuilt rows come out the same
     path.parent.mkdir(parents=True, exist_ok=True)
-    plan.problem.write_solution(path, inst, r)
+    plan.problem.write_solution(plan, path, inst, r)
     return r
 
 

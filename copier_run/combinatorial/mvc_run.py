@@ -142,11 +142,11 @@ class MvcProblem:
             return two_approx(g)
         return gurobi(g, cfg.env.node_budget, cfg.seed)
 
-    def write_solution(self, path: Path, g: Graph, r: Result) -> None:
+    def write_solution(self, plan: CombPlan, path: Path, g: Graph, r: Result) -> None:
         if r.feasible:  # an MVC solve without a cover is solved again on resume
             mvc.write_solution(path, g.name, r.method, g.G, r.solution, extra={"nodes": r.nodes, "seconds": r.seconds})
 
-    def read_solution(self, path: Path, g: Graph, method: str) -> Result:
+    def read_solution(self, plan: CombPlan, path: Path, g: Graph, method: str) -> Result:
         d = mvc.read_solution(path, g.G)  # InvalidSolution is a ValueError: the run refuses the file
         return Result(g.name, method, float(d["objective"]), d["cover"], d.get("nodes", 0), d.get("seconds", 0.0))
 

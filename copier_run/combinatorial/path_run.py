@@ -1,0 +1,252 @@
+"""Risk-aware path planning co-training (Algorithm 2, IL + IL): the path-planning family.
+
+The run itself (rounds, records, resume) is :mod:`experiment`; this module says what the family's
+instances (maps of ``env.maps``), labels (SCIP's best MILP path within ``env.label_time_limit``
+CPU seconds), views (``milp`` and ``qcqp``, both learning SCIP node selection), baselines
+(``scip``: SCIP's own node selection on the MILP at the MILP's budget; ``gurobi``) and solution
+files are. A solution file is ``{"map", "method", "waypoints", "cost", ...}``; every path is checked
+by ``path.check_path`` (plain geometry on the true rectangles, independent of both formulations)
+before it is written or read back. A path that fails the check is kept as infeasible, with the
+reason, and counted as such, never as a cost.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from copier_run.combinatorial import instances as instlib
+from copier_run.combinatorial import path as pathlib_
+from copier_run.combinatorial.bnb_view import BnbView
+from copier_run.combinatorial.cotrain import Result
+from copier_run.combinatorial.experiment import CombPlan
+from copier_run.errors import ConfigError, RunError
+
+COLUMNS = ["round", "split", "map", "method", "objective", "nodes", "seconds", "gap", "crossings"]
+#: what each run method trains, and how its views are taught
+METHODS = {
+    "copier": (("milp", "qcqp"), "cotrain"),
+    "single": (("milp", "qcqp"), "none"),  # MILP (DAgger), QCQP (DAgger)
+    "retrospective": (("milp", "qcqp"), "self"),  # each view imitating its own best paths
+    "scip": ((), "none"),
+    "gurobi": ((), "none"),
+}
+
+
+@dataclass(frozen=True)
+class Map:
+    name: str
+    path: Path
+    m: dict
+
+    @classmethod
+    def read(cls, path: Path) -> "Map":
+        m = pathlib_.read_map(path)
+        return cls(Path(path).name.removesuffix(pathlib_.SUFFIX), Path(path), m)
+
+
+def plan_spec(env) -> pathlib_.PlanSpec:
+    return pathlib_.PlanSpec(waypoints=env.waypoints, directions=env.directions, sigma2=env.sigma2, delta=env.delta)
+
+
+def scale_name(env) -> str:
+    """The records' scale folder: the generator and the number of waypoints, e.g. ``code_n20``."""
+    return f"{env.maps}_n{env.waypoints}"
+
+
+def make_path_plan(cfg) -> CombPlan:
+    env = cfg.env
+    method = cfg.method.value
+    if method not in METHODS:
+        raise ConfigError("method", method, f"does not apply to env=path_planning; choose one of {', '.join(METHODS)}")
+    if env.maps not in pathlib_.MAP_SPECS:
+        raise ConfigError("env.maps", env.maps, f"choose one of {', '.join(pathlib_.MAP_SPECS)}")
+    for key, lo, hi in (("waypoints", 2, 200), ("directions", 4, 720), ("milp_node_budget", 1, 10**7),
+                        ("qcqp_node_budget", 1, 10**7), ("rounds", 1, 1000), ("instance_seed", 0, 2**31 - 1),
+                        ("label_jobs", 1, 256)):
+        if not lo <= env[key] <= hi:
+            raise ConfigError(f"env.{key}", env[key], f"must lie in [{lo}, {hi}]")
+    for key in ("labelled", "unlabelled", "validation", "test"):
+        if not 0 <= env.sizes[key] <= 10_000:
+            raise ConfigError(f"env.sizes.{key}", env.sizes[key], "must lie in [0, 10000]")
+    if env.sizes.labelled < 1 or env.sizes.test < 1:
+        raise ConfigError("env.sizes", dict(env.sizes), "needs at least one labelled and one test map")
+    if env.sizes.unlabelled % env.rounds:
+        raise ConfigError("env.sizes.unlabelled", env.sizes.unlabelled,
+                          f"must split into env.rounds={env.rounds} equal batches (one per round)")
+    if not (math.isfinite(env.delta) and 0 < env.delta < 0.5):
+        raise ConfigError("env.delta", env.delta, "must lie in (0, 0.5): a risk per constraint")
+    for key, hi in (("sigma2", 1.0), ("big_m", 1e9)):
+        if not (math.isfinite(env[key]) and 0 < env[key] <= hi):
+            raise ConfigError(f"env.{key}", env[key], f"must lie in (0, {hi:g}]")
+    for key in ("label_time_limit", "best_time_limit"):
+        if not (math.isfinite(env[key]) and 0 < env[key] <= 86_400):
+            raise ConfigError(f"env.{key}", env[key], "must lie in (0, 86400] seconds")
+    for name in ("milp_learner", "qcqp_learner"):
+        lc = cfg[name]
+        if lc is None:
+            raise ConfigError(name, None, "env=path_planning needs both learners")
+        for key, lo, hi in (("epochs", 1, 10**6), ("patience", 1, 10**6), ("passes", 1, 1000)):
+            if not lo <= lc[key] <= hi:
+                raise ConfigError(f"{name}.{key}", lc[key], f"must lie in [{lo}, {hi}]")
+        if not 0 <= lc.beta <= 1:
+            raise ConfigError(f"{name}.beta", lc.beta, "must lie in [0, 1]")
+        if not math.isfinite(lc.learning_rate) or lc.learning_rate <= 0:
+            raise ConfigError(f"{name}.learning_rate", lc.learning_rate, "must be a finite number > 0")
+        if not lc.hidden or any(not 1 <= w <= 65536 for w in lc.hidden):
+            raise ConfigError(f"{name}.hidden", list(lc.hidden), "needs 1 or more layers of 1 to 65536 units")
+    if method == "gurobi":
+        try:
+            import gurobipy  # noqa: F401
+        except ImportError:
+            raise ConfigError("method", method, "gurobipy is not installed (pip install -c constraints.txt gurobipy==14.0.0)") from None
+    stem = Path(cfg.results_dir) / "path_planning" / scale_name(env) / method / f"seed_{cfg.seed}"
+    data = Path(env.data_dir) / env.maps / f"instances_{env.instance_seed}"
+    return CombPlan(cfg, stem, data, PATH)
+
+
+# ------------------------------------------------------------------------------ paths, checked
+
+
+def checked(inst: Map, method: str, waypoints, cost, spec: pathlib_.PlanSpec, nodes: int, seconds: float,
+            reason: str = "") -> Result:
+    """A Result whose path passed `path.check_path`; otherwise an infeasible one with the reason."""
+    if waypoints is None:
+        return Result(inst.name, method, None, None, nodes, seconds, {"reason": reason or "no feasible path found"})
+    verdict = pathlib_.check_path(inst.m, waypoints, cost, spec)
+    if not verdict.feasible:
+        return Result(inst.name, method, None, None, nodes, seconds, {"reason": verdict.reason})
+    w = [[float(x), float(y)] for x, y in waypoints]
+    return Result(inst.name, method, float(cost), w, nodes, seconds, {"crossings": verdict.crossings})
+
+
+def _decoder(spec: pathlib_.PlanSpec):
+    from copier_run.combinatorial import path_models as pm
+
+    def decode(inst: Map, res, method: str) -> Result:
+        if res.assignment is None:
+            return checked(inst, method, None, None, spec, res.nodes, res.seconds)
+        return checked(inst, method, pm.assignment_to_waypoints(res.assignment, spec), res.objective, spec,
+                       res.nodes, res.seconds)
+
+    return decode
+
+
+# ------------------------------------------------------------------------------------- labels
+
+
+def label_folder(plan: CombPlan) -> Path:
+    """Labels depend on the planning model as well as the map: one folder per model."""
+    env = plan.cfg.env
+    return plan.data / f"labels_n{env.waypoints}_d{env.directions}_s{env.sigma2:g}_r{env.delta:g}_m{env.big_m:g}"
+
+
+def _label_one(map_path: str, out: str, spec_kwargs: dict, big_m: float, time_limit: float) -> None:
+    """Solve one map's MILP with SCIP within `time_limit` CPU seconds and write its label (a worker)."""
+    from copier_run.combinatorial import path_models as pm
+
+    inst = Map.read(Path(map_path))
+    spec = pathlib_.PlanSpec(**spec_kwargs)
+    sol = pm.solve_milp_scip(inst.m, spec, node_budget=None, seed=0, time_limit=time_limit, big_m=big_m)
+    r = checked(inst, "label", sol.waypoints, sol.cost, spec, sol.nodes, sol.seconds)
+    record = {"map": inst.name, "method": "label", "waypoints": r.solution, "cost": r.objective,
+              "reason": r.extra.get("reason", ""), "gap": sol.gap, "nodes": sol.nodes, "time_limit": time_limit}
+    instlib.atomic_write_text(Path(out), json.dumps(record) + "\n")
+
+
+class PathProblem:
+    family = "path_planning"
+    columns = COLUMNS
+    methods = METHODS
+
+    def instances(self, plan: CombPlan) -> dict[str, list[Map]]:
+        env = plan.cfg.env
+        sizes = instlib.SplitSizes(env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test)
+        paths = pathlib_.make_path_instances(plan.data, env.maps, env.instance_seed, sizes)
+        return {split: [Map.read(p) for p in ps] for split, ps in paths.items()}
+
+    def labels(self, plan: CombPlan, split: str, maps: list[Map]) -> list[tuple[Map, Result]]:
+        """(map, label) of every map whose label found a feasible path (the others cannot teach)."""
+        env = plan.cfg.env
+        limit = env.best_time_limit if split == "test" else env.label_time_limit
+        spec = plan_spec(env)
+        folder = label_folder(plan)
+        folder.mkdir(parents=True, exist_ok=True)
+        out_of = {m.name: folder / f"{m.name}.label.json" for m in maps}
+
+        def current(p: Path) -> bool:
+            return p.exists() and json.loads(p.read_text()).get("time_limit") == limit
+
+        todo = [m for m in maps if not current(out_of[m.name])]
+        kwargs = {"waypoints": spec.waypoints, "directions": spec.directions, "sigma2": spec.sigma2, "delta": spec.delta}
+        if todo:
+            from joblib import Parallel, delayed
+
+            Parallel(n_jobs=min(env.label_jobs, len(todo)))(
+                delayed(_label_one)(str(m.path), str(out_of[m.name]), kwargs, env.big_m, limit) for m in todo)
+        out = []
+        for m in maps:
+            try:
+                r = self.read_solution(plan, out_of[m.name], m, "label")
+            except (ValueError, KeyError) as exc:
+                raise RunError(f"{out_of[m.name]}: {exc}; delete the label to solve it again") from None
+            if r.feasible:
+                out.append((m, r))
+        return out
+
+    def view(self, plan: CombPlan, name: str):
+        from copier_run.combinatorial import path_models as pm
+
+        cfg, env = plan.cfg, plan.cfg.env
+        spec, seed, big_m = plan_spec(env), cfg.seed, env.big_m
+        if name == "milp":
+            return BnbView("milp", cfg.milp_learner, seed, env.milp_node_budget,
+                           build=lambda inst: pm.build_milp(inst.m, spec, seed, big_m=big_m)[0],
+                           to_target=lambda inst, w: pm.milp_target(inst.m, w, spec),
+                           decode=_decoder(spec))
+        return BnbView("qcqp", cfg.qcqp_learner, seed, env.qcqp_node_budget,
+                       build=lambda inst: pm.build_qcqp(inst.m, spec, seed)[0],
+                       to_target=lambda inst, w: pm.qcqp_target(w, spec),
+                       decode=_decoder(spec), extra_features=pm.QcqpFeatures(spec))
+
+    def baseline(self, plan: CombPlan, inst: Map) -> Result:
+        from copier_run.combinatorial import path_models as pm
+
+        cfg, env = plan.cfg, plan.cfg.env
+        spec, method = plan_spec(env), cfg.method.value
+        solve = pm.solve_milp_scip if method == "scip" else pm.gurobi_milp
+        sol = solve(inst.m, spec, node_budget=env.milp_node_budget, seed=cfg.seed, big_m=env.big_m)
+        return checked(inst, method, sol.waypoints, sol.cost, spec, sol.nodes, sol.seconds)
+
+    def write_solution(self, plan: CombPlan, path: Path, inst: Map, r: Result) -> None:
+        record = {"map": inst.name, "method": r.method, "waypoints": r.solution, "cost": r.objective,
+                  "nodes": r.nodes, "seconds": r.seconds, **r.extra}
+        instlib.atomic_write_text(path, json.dumps(record) + "\n")
+
+    def read_solution(self, plan: CombPlan, path: Path, inst: Map, method: str) -> Result:
+        d = json.loads(Path(path).read_text())
+        for key in ("map", "waypoints", "cost"):
+            if key not in d:
+                raise ValueError(f"no {key!r} key")
+        if d["map"] != inst.name:
+            raise ValueError(f"is for map {d['map']!r}, not {inst.name!r}")
+        nodes, seconds = d.get("nodes", 0), d.get("seconds", 0.0)
+        if d["cost"] is None:  # a recorded failure stays one
+            return Result(inst.name, method, None, None, nodes, seconds, {"reason": d.get("reason", "")})
+        spec = plan_spec(plan.cfg.env)
+        verdict = pathlib_.check_path(inst.m, d["waypoints"], d["cost"], spec)
+        if not verdict.feasible:
+            raise ValueError(f"the path fails the check: {verdict.reason}")
+        return Result(inst.name, method, float(d["cost"]), d["waypoints"], nodes, seconds, {"crossings": verdict.crossings})
+
+    def row(self, r: Result, rnd: int, split: str, best: dict[str, float]) -> dict:
+        b = best.get(r.instance)
+        gap = (r.objective - b) / b if r.feasible and b else float("nan")
+        return {"round": rnd, "split": split, "map": r.instance, "method": r.method,
+                "objective": r.objective if r.feasible else float("nan"), "nodes": r.nodes,
+                "seconds": round(r.seconds, 4), "gap": gap, "crossings": r.extra.get("crossings", "")}
+
+
+PATH = PathProblem()

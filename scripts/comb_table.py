@@ -1,0 +1,147 @@
+"""Figures 5 and 6's numbers: relative gap to CoPiEr Final per instance, per scale and method.
+
+``--family mvc`` (Figure 5, test graphs) or ``--family path_planning`` (the path-planning figure,
+test maps). Reads ``<results>/<family>/<scale>/<method>/seed_<n>.csv``
+(``copier_run.combinatorial.experiment``), keeps runs whose JSON says complete, and for every test
+instance i of seed n computes (obj(method, i) - obj(CoPiEr Final, i)) / obj(CoPiEr Final, i)
+against the copier run of the same seed; a method's cell pools its (seed, instance) values: mean,
+sample std, n, IQM with a 95% percentile bootstrap interval (the control table's ``summary``), the
+mean primal gap to the best-known objective (the ``gap`` column), and the number of instances
+where the method found no feasible solution (never folded into a mean). Writes ``<family>.md``
+and ``<family>.csv`` (tidy) into ``--out``; with ``--figure`` also the bar chart.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from control_table import summary  # noqa: E402  (mean, std, IQM and its bootstrap CI)
+
+#: per family: (run method, row method) -> the paper's label, in the figure's order
+LABELS = {
+    "mvc": [
+        (("copier", "final"), "CoPiEr Final"),
+        (("copier", "graph"), "Graph (CoPiEr)"),
+        (("copier", "ilp"), "ILP (CoPiEr)"),
+        (("single", "final"), "non-CoPiEr Final"),
+        (("single", "graph"), "Graph (RL)"),
+        (("single", "ilp"), "ILP (DAgger)"),
+        (("retrospective", "ilp"), "ILP (Retrospective Imitation)"),
+        (("scip", "scip"), "SCIP (same node budget)"),
+        (("gurobi", "gurobi"), "Gurobi (same node budget)"),
+        (("approx", "approx"), "2-approximation"),
+    ],
+    "path_planning": [
+        (("copier", "final"), "CoPiEr Final"),
+        (("copier", "milp"), "MILP (CoPiEr)"),
+        (("copier", "qcqp"), "QCQP (CoPiEr)"),
+        (("single", "final"), "non-CoPiEr Final (DAgger)"),
+        (("single", "milp"), "MILP (DAgger)"),
+        (("single", "qcqp"), "QCQP (DAgger)"),
+        (("retrospective", "final"), "non-CoPiEr Final (Retrospective)"),
+        (("retrospective", "milp"), "MILP (Retrospective Imitation)"),
+        (("retrospective", "qcqp"), "QCQP (Retrospective Imitation)"),
+        (("scip", "scip"), "SCIP on the MILP (same node budget)"),
+        (("gurobi", "gurobi"), "Gurobi on the MILP (same node budget)"),
+    ],
+}
+#: the column naming the instance
+INSTANCE = {"mvc": "graph", "path_planning": "map"}
+COLUMNS = ["scale", "method", "mean", "std", "n", "iqm", "ci_low", "ci_high", "primal_gap_mean", "infeasible"]
+
+
+def load(results: Path, family: str = "mvc") -> pd.DataFrame:
+    """Test rows of every complete run: scale, run, seed, instance, method, objective, gap."""
+    frames = []
+    for csv_path in sorted((results / family).glob("*/*/seed_*.csv")):
+        meta = csv_path.with_suffix(".json")
+        if not meta.exists() or json.loads(meta.read_text()).get("status") != "complete":
+            continue
+        d = pd.read_csv(csv_path)
+        d = d[d["split"] == "test"].rename(columns={INSTANCE[family]: "instance"})
+        d["scale"], d["run"] = csv_path.parent.parent.name, csv_path.parent.name
+        d["seed"] = int(csv_path.stem.split("_")[1])
+        frames.append(d)
+    if not frames:
+        raise SystemExit(f"comb_table: no complete {family} runs under {results / family}")
+    return pd.concat(frames, ignore_index=True)
+
+
+def compute(d: pd.DataFrame, family: str = "mvc") -> list[dict]:
+    ref = d[(d["run"] == "copier") & (d["method"] == "final")].set_index(["scale", "seed", "instance"])["objective"]
+    out = []
+    for scale in sorted(d["scale"].unique()):
+        for (run, method), label in LABELS[family]:
+            rows = d[(d["scale"] == scale) & (d["run"] == run) & (d["method"] == method)]
+            vals, gaps, infeasible = [], [], 0
+            for r in rows.itertuples():
+                key = (scale, r.seed, r.instance)
+                if not math.isfinite(r.objective):
+                    infeasible += 1
+                elif key in ref.index and math.isfinite(ref[key]):
+                    vals.append((r.objective - ref[key]) / ref[key])
+                    gaps.append(r.gap)
+            if not vals and not infeasible:
+                continue
+            s = summary(vals, len(vals)) if vals else dict.fromkeys(("mean", "std", "iqm", "ci_low", "ci_high"), math.nan) | {"n": 0}
+            out.append({"scale": scale, "method": label, **{k: s[k] for k in ("mean", "std", "n", "iqm", "ci_low", "ci_high")},
+                        "primal_gap_mean": float(pd.Series(gaps, dtype=float).mean()), "infeasible": infeasible})
+    return out
+
+
+def markdown(table: list[dict]) -> str:
+    lines = ["| scale | method | relative gap to CoPiEr Final (mean ± std) | IQM [95% CI] | n | primal gap to best known | no feasible solution |",
+             "|---|---|---|---|---|---|---|"]
+    for t in table:
+        ci = f"[{t['ci_low']:.4f}, {t['ci_high']:.4f}]" if math.isfinite(t["ci_low"]) else ""
+        std = f" ± {t['std']:.4f}" if math.isfinite(t["std"]) else ""
+        lines.append(f"| {t['scale']} | {t['method']} | {t['mean']:.4f}{std} | {t['iqm']:.4f} {ci} | {t['n']} | {t['primal_gap_mean']:.4f} | {t['infeasible']} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(table: list[dict], path: Path, family: str = "mvc") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scales = sorted({t["scale"] for t in table})
+    fig, axes = plt.subplots(1, len(scales), figsize=(5 * len(scales), 4), squeeze=False)
+    for ax, scale in zip(axes[0], scales):
+        cells = [t for t in table if t["scale"] == scale]
+        ax.bar(range(len(cells)), [c["mean"] for c in cells], yerr=[c["std"] if math.isfinite(c["std"]) else 0 for c in cells])
+        ax.set_xticks(range(len(cells)), [c["method"] for c in cells], rotation=60, ha="right", fontsize=8)
+        ax.set_title(f"{'MVC' if family == 'mvc' else 'path planning'} {scale}")
+        ax.set_ylabel("relative gap to CoPiEr Final")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, metadata={"Software": None})
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="comb_table", description=__doc__.splitlines()[0])
+    p.add_argument("--family", choices=sorted(LABELS), default="mvc")
+    p.add_argument("--results", type=Path, default=Path("results"))
+    p.add_argument("--out", type=Path, default=Path("results/tables"))
+    p.add_argument("--figure", type=Path, default=None, help="also write the bar chart (a .png path)")
+    a = p.parse_args(argv)
+    table = compute(load(a.results, a.family), a.family)
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / f"{a.family}.md").write_text(markdown(table))
+    pd.DataFrame(table, columns=COLUMNS).to_csv(a.out / f"{a.family}.csv", index=False)
+    if a.figure:
+        a.figure.parent.mkdir(parents=True, exist_ok=True)
+        figure(table, a.figure, a.family)
+    print(markdown(table), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
