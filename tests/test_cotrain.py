@@ -15,6 +15,11 @@ def test_better_and_best_of_minimise():
     assert best_of([r("A", 3), r("B", 5), r("C", 4)]).method == "A"
     assert best_of([r("A", 3), r("B", 3)]) is None
     assert best_of([r("A", None), r("B", None)]) is None
+    # two solvers' float costs of one path (1.4135157333501 and ...1007, seen in a path run) tie;
+    # a difference of one part in a million does not
+    assert better(r("A", 1.4135157333501), r("B", 1.4135157333501007)) == 0
+    assert best_of([r("A", 1.4135157333501), r("B", 1.4135157333501007)]) is None
+    assert better(r("A", 1.4135), r("B", 1.4135 * (1 + 1e-6))) == -1
 
 
 def test_exchange_goes_from_the_better_view_to_the_worse():

@@ -43,6 +43,14 @@ class View(Protocol):
     def learn(self, demos: list[tuple[Any, Result]], k: int, instances: list) -> None: ...
 
 
+#: objectives this close (relative) are a tie: two solvers' float costs of one path differ by ~1e-15
+TIE = 1e-9
+
+
+def _same(a: float, b: float) -> bool:
+    return abs(a - b) <= TIE * max(1.0, abs(a), abs(b))
+
+
 def better(a: Result, b: Result, sense: str = "min") -> int:
     """-1 if ``a`` is strictly better, 1 if ``b`` is, 0 on a tie (an infeasible result is worst)."""
     if not a.feasible and not b.feasible:
@@ -51,7 +59,7 @@ def better(a: Result, b: Result, sense: str = "min") -> int:
         return -1
     if not a.feasible:
         return 1
-    if a.objective == b.objective:
+    if _same(a.objective, b.objective):
         return 0
     return -1 if (a.objective < b.objective) == (sense == "min") else 1
 
@@ -63,7 +71,7 @@ def best_of(results: list[Result], sense: str = "min") -> Result | None:
         return None
     key = (lambda r: r.objective) if sense == "min" else (lambda r: -r.objective)
     top = min(feasible, key=key)
-    if sum(1 for r in feasible if key(r) == key(top)) > 1:
+    if sum(1 for r in feasible if _same(key(r), key(top))) > 1:
         return None
     return top
 

@@ -156,11 +156,16 @@ def _seg_point_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
+def _cross(a, b) -> float:
+    """The z component of the cross product of two plane vectors."""
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
 def inside(p, poly) -> bool:
     """Whether point p lies in the convex polygon (corners in order, either orientation)."""
     poly = np.asarray(poly, float)
     p = np.asarray(p, float)
-    cross = [np.cross(poly[(i + 1) % len(poly)] - poly[i], p - poly[i]) for i in range(len(poly))]
+    cross = [_cross(poly[(i + 1) % len(poly)] - poly[i], p - poly[i]) for i in range(len(poly))]
     return all(c >= 0 for c in cross) or all(c <= 0 for c in cross)
 
 
@@ -175,7 +180,7 @@ def distance(p, poly) -> float:
 
 def _segments_cross(a, b, c, d) -> bool:
     def orient(p, q, r):
-        return float(np.cross(q - p, r - p))
+        return _cross(q - p, r - p)
 
     o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
     return (o1 * o2 < 0) and (o3 * o4 < 0)

@@ -243,13 +243,13 @@ def _solution(model: Model, spec: PlanSpec, nodes: int, seconds: float) -> PathS
 
 
 def complete_milp(m: dict, spec: PlanSpec, target: dict[str, float], node_budget: int,
-                  seed: int = 0) -> tuple[list[list[float]] | None, float | None, int]:
+                  seed: int = 0, big_m: float = BIG_M) -> tuple[list[list[float]] | None, float | None, int]:
     """Run the MILP with the oracle selector on `target` (e.g. milp_target of a QCQP path).
 
     Returns (waypoints, cost, nodes) of SCIP's best MILP path within the budget (None, None, nodes
     without one): a feasible MILP path that follows the target's face choices where they hold.
     """
-    model, _ = build_milp(m, spec, seed)
+    model, _ = build_milp(m, spec, seed, big_m)
     sel = RankedNodesel("oracle", target=target, seed=seed, collect=False)
     res = solve_with_selector(model, sel, node_budget, seed)
     s = _solution(model, spec, res.nodes, res.seconds)
@@ -257,10 +257,11 @@ def complete_milp(m: dict, spec: PlanSpec, target: dict[str, float], node_budget
 
 
 def solve_milp_scip(m: dict, spec: PlanSpec, node_budget: int | None, seed: int = 0,
-                    time_limit: float | None = None) -> PathSolution:
+                    time_limit: float | None = None, big_m: float = BIG_M) -> PathSolution:
     """SCIP's default node selection on the MILP at `node_budget` (the stand-in for the paper's Gurobi)."""
-    model, _ = build_milp(m, spec, seed)
-    if time_limit is not None:
+    model, _ = build_milp(m, spec, seed, big_m)
+    if time_limit is not None:  # CPU seconds, as MVC's labels: a label depends less on the machine's load
+        model.setParam("timing/clocktype", 1)
         model.setParam("limits/time", float(time_limit))
     res = solve_with_selector(model, None, node_budget, seed)
     return _solution(model, spec, res.nodes, res.seconds)
@@ -276,7 +277,7 @@ def solve_qcqp_scip(m: dict, spec: PlanSpec, node_budget: int | None, seed: int 
     return _solution(model, spec, res.nodes, res.seconds)
 
 
-def gurobi_milp(m: dict, spec: PlanSpec, node_budget: int, seed: int = 0) -> PathSolution:
+def gurobi_milp(m: dict, spec: PlanSpec, node_budget: int, seed: int = 0, big_m: float = BIG_M) -> PathSolution:
     """Gurobi on the same MILP (single thread, NodeLimit = node_budget).
 
     Raises mvc_views.DoesNotFit when gurobipy's size-limited licence (about 2000 rows and columns)
@@ -284,7 +285,7 @@ def gurobi_milp(m: dict, spec: PlanSpec, node_budget: int, seed: int = 0) -> Pat
     """
     import gurobipy as gp
 
-    n, a, big_m = spec.waypoints, spec.max_move, BIG_M
+    n, a = spec.waypoints, spec.max_move
     tick = time.perf_counter()
     with gp.Env(params={"OutputFlag": 0}) as env, gp.Model(env=env) as g:
         g.Params.Threads, g.Params.Seed, g.Params.NodeLimit = 1, seed, node_budget

@@ -128,8 +128,10 @@ def _decoder(spec: pathlib_.PlanSpec):
     def decode(inst: Map, res, method: str) -> Result:
         if res.assignment is None:
             return checked(inst, method, None, None, spec, res.nodes, res.seconds)
-        return checked(inst, method, pm.assignment_to_waypoints(res.assignment, spec), res.objective, spec,
-                       res.nodes, res.seconds)
+        # The cost of a path is its linearised length: an incumbent may leave slack in some d_k,
+        # and tightening it is feasible, so SCIP's objective is never below this (path_models).
+        w = pm.assignment_to_waypoints(res.assignment, spec)
+        return checked(inst, method, w, pathlib_.linear_length(w, spec), spec, res.nodes, res.seconds)
 
     return decode
 
@@ -152,7 +154,8 @@ def _label_one(map_path: str, out: str, spec_kwargs: dict, big_m: float, time_li
     sol = pm.solve_milp_scip(inst.m, spec, node_budget=None, seed=0, time_limit=time_limit, big_m=big_m)
     r = checked(inst, "label", sol.waypoints, sol.cost, spec, sol.nodes, sol.seconds)
     record = {"map": inst.name, "method": "label", "waypoints": r.solution, "cost": r.objective,
-              "reason": r.extra.get("reason", ""), "gap": sol.gap, "nodes": sol.nodes, "time_limit": time_limit}
+              "reason": r.extra.get("reason", ""), "nodes": sol.nodes, "seconds": round(sol.seconds, 4),
+              "time_limit": time_limit}
     instlib.atomic_write_text(Path(out), json.dumps(record) + "\n")
 
 

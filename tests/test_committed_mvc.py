@@ -1,0 +1,83 @@
+"""The committed MVC reproduction (experiment=mvc_figure5, Figure 5 at 100-200 vertices): its table
+and figure are what comb_table.py makes from the committed CSVs, and the code still makes those
+CSVs: the baselines' test rows re-solved, and the co-trained views' first round-1 solves re-run
+from the committed round-0 models (the pretraining itself takes minutes, its output is committed)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "results"
+RUNS = RESULTS / "mvc" / "100-200"
+METHODS = ("copier", "single", "retrospective", "scip", "approx")
+
+
+def _plan(method: str):
+    from omegaconf import OmegaConf
+
+    from copier_run.combinatorial.mvc_run import make_mvc_plan
+    from copier_run.config import RunConfig
+
+    stem = RUNS / method / "seed_0"
+    assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
+    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg.env.data_dir = str(RESULTS / "mvc")  # the committed instances, wherever the clone is
+    return make_mvc_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
+
+
+def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes():
+    for method in METHODS:
+        plan, rows = _plan(method)
+        env = plan.cfg.env
+        assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (15, 60, 30, 45)
+        assert env.rounds == 4 and env.node_budget == 100
+        test = rows[rows["split"] == "test"]
+        assert test["graph"].nunique() == 45, method
+        assert test["objective"].notna().all(), method
+
+
+def test_committed_mvc_table_and_figure_regenerate_byte_for_byte(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "comb_table.py"), "--family", "mvc", "--results",
+                        str(RESULTS), "--out", str(tmp_path), "--figure", str(tmp_path / "mvc.png")],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    for name in ("mvc.md", "mvc.csv"):
+        assert (tmp_path / name).read_bytes() == (RESULTS / "tables" / name).read_bytes(), name
+    assert (tmp_path / "mvc.png").read_bytes() == (RESULTS / "figures" / "mvc.png").read_bytes()
+
+
+@pytest.mark.parametrize("method,n", [("approx", 45), ("scip", 3)])
+def test_committed_baseline_rows_are_what_the_code_solves(method, n):
+    from copier_run.combinatorial.mvc_run import MVC
+
+    plan, rows = _plan(method)
+    graphs = MVC.instances(plan)["test"][:n]
+    test = rows[(rows["split"] == "test") & (rows["method"] == method)].set_index("graph")
+    for g in graphs:
+        r = MVC.baseline(plan, g)
+        assert (r.objective, r.nodes) == (test.loc[g.name, "objective"], test.loc[g.name, "nodes"]), g.name
+
+
+def test_committed_copier_round_1_starts_as_the_round_0_models_solve():
+    from copier_run.combinatorial import instances as instlib
+    from copier_run.combinatorial.experiment import models_dir
+    from copier_run.combinatorial.mvc_run import MVC
+
+    plan, rows = _plan("copier")
+    views = [MVC.view(plan, name) for name in ("graph", "ilp")]
+    for v in views:
+        v.load(models_dir(plan, 0) / f"{v.name}.pt")
+    batch = instlib.unlabelled_batches(MVC.instances(plan)["unlabelled"], plan.cfg.env.rounds)[0][:2]
+    first = rows[(rows["round"] == 1)].set_index(["graph", "method"])
+    for g in batch:
+        for v in views:
+            r = v.solve(g)
+            assert (r.objective, r.nodes) == (first.loc[(g.name, v.name), "objective"],
+                                              first.loc[(g.name, v.name), "nodes"]), (g.name, v.name)
