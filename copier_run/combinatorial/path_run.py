@@ -17,6 +17,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import path as pathlib_
 from copier_run.combinatorial.bnb_view import BnbView
@@ -136,6 +138,20 @@ def _decoder(spec: pathlib_.PlanSpec):
     return decode
 
 
+def faces_hold(m: dict, waypoints, spec: pathlib_.PlanSpec, tol: float = 1e-6) -> bool:
+    """Whether every segment has, for every obstacle, one face both its ends clear by their margins
+    (the MILP's disjunction): true for any MILP path, false for a QCQP path that needs completing."""
+    from copier_run.combinatorial import path_models as pm
+
+    w = np.asarray(waypoints, float)
+    for ob in m["obstacles"]:
+        fs = pm.faces(ob)
+        for k in range(spec.waypoints):
+            if max(min(h @ w[k] - b - spec.margin(k), h @ w[k + 1] - b - spec.margin(k + 1)) for h, b in fs) < -tol:
+                return False
+    return True
+
+
 # ------------------------------------------------------------------------------------- labels
 
 
@@ -205,10 +221,21 @@ class PathProblem:
         cfg, env = plan.cfg, plan.cfg.env
         spec, seed, big_m = plan_spec(env), cfg.seed, env.big_m
         if name == "milp":
+            def milp_target(inst: Map, w) -> dict:
+                # QCQP -> MILP: a face per (segment, obstacle); where no face holds at both ends (a
+                # QCQP segment through an obstacle, or round a corner), SCIP completes the binaries
+                # in a short solve guided by the oracle on that face choice, and the completed MILP
+                # path is the target (path_models.complete_milp). A MILP path needs no completion.
+                target = pm.milp_target(inst.m, w, spec)
+                if not faces_hold(inst.m, w, spec):
+                    done, _, _ = pm.complete_milp(inst.m, spec, target, env.milp_node_budget, seed, big_m=big_m)
+                    if done is not None:
+                        target = pm.milp_target(inst.m, done, spec)
+                return target
+
             return BnbView("milp", cfg.milp_learner, seed, env.milp_node_budget,
                            build=lambda inst: pm.build_milp(inst.m, spec, seed, big_m=big_m)[0],
-                           to_target=lambda inst, w: pm.milp_target(inst.m, w, spec),
-                           decode=_decoder(spec))
+                           to_target=milp_target, decode=_decoder(spec))
         return BnbView("qcqp", cfg.qcqp_learner, seed, env.qcqp_node_budget,
                        build=lambda inst: pm.build_qcqp(inst.m, spec, seed)[0],
                        to_target=lambda inst, w: pm.qcqp_target(w, spec),
