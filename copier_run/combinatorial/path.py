@@ -178,21 +178,36 @@ def distance(p, poly) -> float:
     return min(_seg_point_dist(p, poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly)))
 
 
-def _segments_cross(a, b, c, d) -> bool:
-    def orient(p, q, r):
-        return _cross(q - p, r - p)
-
-    o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
-    return (o1 * o2 < 0) and (o3 * o4 < 0)
-
-
 def segment_hits(a, b, poly) -> bool:
-    """Whether the segment a-b meets the convex polygon's interior or boundary."""
+    """Whether the segment a-b meets the convex polygon (interior or boundary).
+
+    Clips the segment's parameter interval [0, 1] by each edge's inner half-plane (Cyrus-Beck):
+    the segment meets the polygon when some t survives every edge. Exact for segments through a
+    corner, where tests of proper edge crossings miss.
+    """
     a, b = np.asarray(a, float), np.asarray(b, float)
-    if inside(a, poly) or inside(b, poly):
-        return True
     poly = np.asarray(poly, float)
-    return any(_segments_cross(a, b, poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly)))
+    centre = poly.mean(axis=0)
+    lo, hi = 0.0, 1.0
+    d = b - a
+    for i in range(len(poly)):
+        p, q = poly[i], poly[(i + 1) % len(poly)]
+        n = np.array([q[1] - p[1], p[0] - q[0]])  # a normal of the edge
+        if n @ (centre - p) > 0:
+            n = -n  # outward: the inside is n . (x - p) <= 0
+        num, den = float(n @ (a - p)), float(n @ d)
+        if abs(den) < 1e-15:
+            if num > 0:
+                return False  # parallel to the edge and outside it
+            continue
+        t = -num / den
+        if den > 0:
+            hi = min(hi, t)
+        else:
+            lo = max(lo, t)
+        if lo > hi:
+            return False
+    return True
 
 
 def linear_length(waypoints, spec: PlanSpec) -> float:

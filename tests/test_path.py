@@ -1,0 +1,109 @@
+"""Maps and the independent path checker (copier_run/combinatorial/path.py), on hand-made cases."""
+
+from __future__ import annotations
+
+import json
+import math
+from statistics import NormalDist
+
+import pytest
+
+from copier_run.combinatorial import instances as ins
+from copier_run.combinatorial import path as P
+
+# One axis-aligned square obstacle [0.4, 0.6]^2 across the diagonal from (0, 0) to (1, 1).
+SQUARE = [[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]
+MAP = {"name": "hand", "start": [0.0, 0.0], "goal": [1.0, 1.0], "obstacles": [SQUARE]}
+# 4 segments with moves of at most 0.5 * 3 sqrt(2) / 4 = 0.53 per axis; tiny risk margins
+SPEC = P.PlanSpec(waypoints=4, sigma2=1e-8)
+
+
+def test_margin_and_move_bound_by_hand():
+    # Phi^-1(0.995) = 2.5758 (a normal table); sqrt(k * 1e-4) at k = 4 is 0.02
+    assert P.PlanSpec(waypoints=20).margin(4) == pytest.approx(2.5758293 * 0.02, rel=1e-6)
+    assert P.PlanSpec(waypoints=20).margin(0) == 0
+    assert P.PlanSpec(waypoints=20).max_move == pytest.approx(0.5 * 3 * math.sqrt(2) / 20)
+    assert NormalDist().cdf(-P.PlanSpec().margin(1) / math.sqrt(1e-4)) == pytest.approx(0.005)
+
+
+def _length(w):
+    return P.linear_length(w, SPEC)
+
+
+def test_a_path_around_the_obstacle_is_accepted():
+    # below and right of the square: (0.5, 0.1) is 0.3 below it, (0.9, 0.5) is 0.3 right of it
+    w = [[0, 0], [0.5, 0.1], [0.9, 0.5], [1.0, 0.9], [1, 1]]
+    v = P.check_path(MAP, w, _length(w), SPEC)
+    assert v.feasible, v.reason
+    assert v.crossings == 0
+    # Euclidean length by hand: sqrt(.26) + sqrt(.32) + sqrt(.17) + 0.1
+    assert v.length == pytest.approx(math.sqrt(0.26) + math.sqrt(0.32) + math.sqrt(0.17) + 0.1)
+
+
+def test_a_waypoint_inside_the_obstacle_is_rejected():
+    w = [[0, 0], [0.25, 0.25], [0.5, 0.5], [0.75, 0.75], [1, 1]]
+    v = P.check_path(MAP, w, _length(w), SPEC)
+    assert not v.feasible and "waypoint 2" in v.reason and "obstacle 0" in v.reason
+
+
+def test_a_segment_through_the_obstacle_is_counted_not_refused():
+    # waypoints (0.35, 0.65) and (0.65, 0.35) both lie outside the square, the segment between
+    # them passes its corners (0.4, 0.6) and (0.6, 0.4) and its centre
+    w = [[0, 0], [0.1, 0.4], [0.35, 0.65], [0.65, 0.35], [0.85, 0.65], [1, 1]]
+    spec = P.PlanSpec(waypoints=5, sigma2=1e-8)  # moves up to 0.42 per axis
+    v = P.check_path(MAP, w, P.linear_length(w, spec), spec)
+    assert v.feasible and v.crossings == 1
+
+
+def test_a_wrong_cost_a_wrong_end_and_a_too_long_move_are_rejected():
+    w = [[0, 0], [0.5, 0.1], [0.9, 0.5], [1.0, 0.9], [1, 1]]
+    assert "cost" in P.check_path(MAP, w, _length(w) - 0.01, SPEC).reason
+    assert "goal" in P.check_path(MAP, w[:-1] + [[1, 0.99]], _length(w), SPEC).reason
+    assert "start" in P.check_path(MAP, [[0.01, 0]] + w[1:], _length(w), SPEC).reason
+    far = [[0, 0], [0.6, 0.0], [0.9, 0.5], [1.0, 0.9], [1, 1]]  # 0.6 > 0.53 on x
+    assert "move 0" in P.check_path(MAP, far, _length(far), SPEC).reason
+    assert "waypoints" in P.check_path(MAP, w[:3], 1.0, SPEC).reason
+
+
+def test_a_waypoint_within_its_margin_is_rejected():
+    # (0.65, 0.5) is 0.05 right of the square: fine with margin ~0, refused once the margin at
+    # waypoint 2 is 2.5758 * sqrt(2 * 1e-3) = 0.115
+    w = [[0, 0], [0.45, 0.1], [0.65, 0.5], [0.9, 0.8], [1, 1]]
+    assert P.check_path(MAP, w, _length(w), SPEC).feasible
+    wide = P.PlanSpec(waypoints=4, sigma2=1e-3)
+    v = P.check_path(MAP, w, P.linear_length(w, wide), wide)
+    assert not v.feasible and "margin" in v.reason
+
+
+def test_linear_length_by_hand():
+    # a move along 0 degrees is one of the 50 directions: exact; a 45-degree move of length L is
+    # measured by the nearest direction (7.2 * 6 = 43.2 degrees): L cos(1.8 degrees)
+    spec = P.PlanSpec(waypoints=2)
+    assert P.linear_length([[0, 0], [0.3, 0], [0.3, 0]], spec) == pytest.approx(0.3)
+    assert P.linear_length([[0, 0], [0.5, 0.5], [1, 1]], spec) == pytest.approx(math.sqrt(2) * math.cos(math.radians(1.8)))
+
+
+def test_maps_are_deterministic_cached_and_obstacles_are_rectangles(tmp_path):
+    sizes = ins.SplitSizes(2, 0, 0, 2)
+    paths = P.make_path_instances(tmp_path / "a", "code", 3, sizes)
+    again = P.make_path_instances(tmp_path / "b", "code", 3, sizes)
+    for p, q in zip(paths["test"], again["test"]):
+        assert p.read_text() == q.read_text()
+    m = json.loads(paths["test"][1].read_text())
+    assert m["name"] == "test_001" and m["start"] == [0, 0] and m["goal"] == [1, 1]
+    for ob in m["obstacles"]:
+        sides = [math.dist(ob[i], ob[(i + 1) % 4]) for i in range(4)]
+        assert sides == pytest.approx([0.075] * 4)  # the code's squares
+        assert math.dist(ob[0], ob[2]) == pytest.approx(0.075 * math.sqrt(2))  # right angles
+        centre = [sum(c[0] for c in ob) / 4, sum(c[1] for c in ob) / 4]
+        assert math.dist(centre, (1, 1)) >= 0.2 and math.dist(centre, (0, 0)) >= 0.2
+    other = P.make_path_instances(tmp_path / "c", "code", 4, sizes)
+    assert other["test"][0].read_text() != paths["test"][0].read_text()
+
+
+def test_straight_line_blocked_by_hand():
+    assert P.straight_blocked(MAP)  # the diagonal enters and leaves the square through its corners
+    assert P.segment_hits([0.5, 0.0], [0.5, 1.0], SQUARE) and not P.segment_hits([0.3, 0.0], [0.3, 1.0], SQUARE)
+    assert P.segment_hits([0.4, 0.0], [0.4, 1.0], SQUARE)  # along an edge: touching counts
+    off = {**MAP, "obstacles": [[[0.6, 0.1], [0.7, 0.1], [0.7, 0.2], [0.6, 0.2]]]}
+    assert not P.straight_blocked(off)
