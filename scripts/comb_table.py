@@ -7,8 +7,8 @@ instance i of seed n computes (obj(method, i) - obj(CoPiEr Final, i)) / obj(CoPi
 against the copier run of the same seed; a method's cell pools its (seed, instance) values: mean,
 sample std, n, IQM with a 95% percentile bootstrap interval (the control table's ``summary``), the
 mean primal gap to the best-known objective (the ``gap`` column), and the number of instances
-where the method found no feasible solution (never folded into a mean). Writes ``<family>.md``
-and ``<family>.csv`` (tidy) into ``--out``; with ``--figure`` also the bar chart.
+where the method found no feasible solution (never folded into a mean). Writes ``mvc.{md,csv}``
+or ``path.{md,csv}`` (tidy) into ``--out``; with ``--figure`` also the bar chart.
 """
 
 from __future__ import annotations
@@ -52,8 +52,9 @@ LABELS = {
         (("gurobi", "gurobi"), "Gurobi on the MILP (same node budget)"),
     ],
 }
-#: the column naming the instance
+#: the column naming the instance, and the tables' file name
 INSTANCE = {"mvc": "graph", "path_planning": "map"}
+OUTNAME = {"mvc": "mvc", "path_planning": "path"}
 COLUMNS = ["scale", "method", "mean", "std", "n", "iqm", "ci_low", "ci_high", "primal_gap_mean", "infeasible"]
 
 
@@ -134,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     table = compute(load(a.results, a.family), a.family)
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / f"{a.family}.md").write_text(markdown(table))
-    pd.DataFrame(table, columns=COLUMNS).to_csv(a.out / f"{a.family}.csv", index=False)
+    (a.out / f"{OUTNAME[a.family]}.md").write_text(markdown(table))
+    pd.DataFrame(table, columns=COLUMNS).to_csv(a.out / f"{OUTNAME[a.family]}.csv", index=False)
     if a.figure:
         a.figure.parent.mkdir(parents=True, exist_ok=True)
         figure(table, a.figure, a.family)
