@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
 .PHONY: install install-ray run test bench table-control fig-control reproduce-control smoke-mvc reproduce-mvc \
-	bench-mvc table-mvc fig-mvc smoke-path reproduce-path table-path fig-path clean
+	bench-mvc table-mvc fig-mvc smoke-path reproduce-path bench-path table-path fig-path clean
 
 install: $(STAMP)
 
@@ -79,6 +79,10 @@ PATH_ALL := $(PATH_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && ech
 reproduce-path: install
 	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure method=$(PATH_ALL)
 	$(MAKE) table-path fig-path
+
+# The learned node selector against SCIP's default on both views (results/bench/nodesel_path.csv).
+bench-path: install
+	$(PY) scripts/bench_path.py --out results/bench
 
 table-path: install
 	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables
