@@ -242,12 +242,13 @@ def test_help_lists_groups_keys_and_examples(tmp_path):
     r = ok(run_cli(tmp_path, "--help"))
     text = r.stdout
     assert text.startswith("copier-run: co-training for policy learning"), text[:200]
-    for line in ("env: acrobot, gym, hopper, mvc, swimmer", "exchange: interactive, none, trajectory",
+    for line in ("env: acrobot, gym, hopper, mvc, path_planning, swimmer", "exchange: interactive, none, trajectory",
                  "learner: a2c, pg, ppo", "views: default, first_second, full, odd_even, thirds",
-                 "experiment: control_table, mvc_smoke", "graph_learner: s2v", "ilp_learner: ranknet"):
+                 "experiment: control_table, mvc_figure5, mvc_smoke, path_figure, path_smoke",
+                 "graph_learner: s2v", "ilp_learner: ranknet", "milp_learner: ranknet", "qcqp_learner: ranknet"):
         assert line in text, line
     for key in ("method=", "seed=", "total_timesteps=", "lam=", "exchange.loss=", "views.a=", "results_dir=",
-                "overwrite=", "checkpoint_every=", "logger="):
+                "overwrite=", "checkpoint_every=", "logger=", "env.scale=", "env.maps=", "env.waypoints="):
         assert re.search(rf"(^| ){re.escape(key)}", text, re.M), key
     assert "copier-run env=hopper views=odd_even" in text and "copier-run -m seed=0,1,2" in text
     assert "Powered by Hydra" not in text

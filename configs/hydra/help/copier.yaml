@@ -11,18 +11,23 @@ footer: |
   Examples:
     copier-run env=hopper views=odd_even                      # CoPiEr on Hopper, the paper's split
     copier-run -m seed=0,1,2 hydra/launcher=joblib            # three seeds on the local cores
+    copier-run env=mvc experiment=mvc_smoke                   # MVC co-training, a few minutes
+    copier-run env=path_planning experiment=path_smoke        # path planning, a few minutes
 
   Precedence: a value on the command line wins over every preset (env, experiment); the env's
   env.learner settings win over the learner groups' files unless the command line sets that
   learner key; of two values for one key on the command line, the last wins.
-  Records: <results_dir>/<env>/<views>/<method>/seed_<n>.{csv,yaml,json}. README.md has the rest.
+  Records: <results_dir>/<env>/<views>/<method>/seed_<n>.{csv,yaml,json}; combinatorial runs:
+  <results_dir>/<family>/<scale>/<method>/seed_<n>.* and one checked solution file per solve.
+  README.md has the rest.
   Hydra's own flags: --hydra-help.
 template: |
   ${hydra.help.header}
   == Config groups (group=option) ==
   $APP_CONFIG_GROUPS
   hydra/launcher: basic, joblib, submitit_local, submitit_slurm, ray (after make install-ray)
-  (schema/env types the env files; graph_learner and ilp_learner belong to env=mvc)
+  (schema/env types the env files; graph_learner and ilp_learner belong to env=mvc,
+   milp_learner and qcqp_learner to env=path_planning)
 
   == Main keys (key=value) ==
   method=copier|single|union|full    CoPiEr, or a baseline of the paper
@@ -39,5 +44,14 @@ template: |
   results_dir=PATH overwrite=BOOL    where records go; replace a finished run
   quiet=BOOL torch_threads=INT       silence output; torch threads per run
   logger=csv|tensorboard             also write TensorBoard events beside the CSV
+
+  env=mvc (minimum vertex cover, Figure 5):
+  method=copier|single|retrospective|scip|approx|gurobi
+  env.scale=100-200|200-300|300-400|400-500 env.node_budget=INT env.rounds=INT
+  env.label_time_limit=S env.best_time_limit=S env.sizes.<split>=INT exchange.to=worse|both
+  env=path_planning (risk-aware path planning, Section 6.3):
+  method=copier|single|retrospective|scip|gurobi
+  env.maps=code|appendix|smoke env.waypoints=INT env.milp_node_budget=INT env.qcqp_node_budget=INT
+  env.delta=FLOAT env.sigma2=FLOAT env.label_time_limit=S env.sizes.<split>=INT
 
   ${hydra.help.footer}
