@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
 .PHONY: install install-ray run test bench table-control fig-control reproduce-control smoke-mvc reproduce-mvc \
-	bench-mvc table-mvc fig-mvc smoke-path reproduce-path bench-path table-path fig-path clean
+	bench-mvc table-mvc fig-mvc smoke-path reproduce-path maps-path bench-path table-path fig-path clean
 
 install: $(STAMP)
 
@@ -79,6 +79,10 @@ PATH_ALL := $(PATH_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && ech
 reproduce-path: install
 	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure method=$(PATH_ALL)
 	$(MAKE) table-path fig-path
+
+# The two map generators measured: blocked straight lines, MILP sizes, solves (results/path/path_maps.csv).
+maps-path: install
+	$(PY) scripts/path_maps.py --time-limit 20 --out results/path/path_maps.csv
 
 # The learned node selector against SCIP's default on both views (results/bench/nodesel_path.csv).
 bench-path: install
