@@ -27,6 +27,7 @@ import csv
 import fcntl
 import io
 import json
+import math
 import os
 import shutil
 import time
@@ -97,6 +98,48 @@ def shared_data(folder: Path):
         yield
     finally:
         os.close(fd)
+
+
+# ------------------------------------------------------------------------------ shared config checks
+
+
+def check_common(cfg, noun: str) -> None:
+    """Checks every combinatorial family needs: split sizes, rounds, time limits, gurobipy."""
+    env = cfg.env
+    for key, lo, hi in (("rounds", 1, 1000), ("instance_seed", 0, 2**31 - 1), ("label_jobs", 1, 256)):
+        if not lo <= env[key] <= hi:
+            raise ConfigError(f"env.{key}", env[key], f"must lie in [{lo}, {hi}]")
+    for key in ("labelled", "unlabelled", "validation", "test"):
+        if not 0 <= env.sizes[key] <= 10_000:
+            raise ConfigError(f"env.sizes.{key}", env.sizes[key], "must lie in [0, 10000]")
+    if env.sizes.labelled < 1 or env.sizes.test < 1:
+        raise ConfigError("env.sizes", dict(env.sizes), f"needs at least one labelled and one test {noun}")
+    if env.sizes.unlabelled % env.rounds:
+        raise ConfigError("env.sizes.unlabelled", env.sizes.unlabelled,
+                          f"must split into env.rounds={env.rounds} equal batches (one per round)")
+    for key in ("label_time_limit", "best_time_limit"):
+        if not (math.isfinite(env[key]) and 0 < env[key] <= 86_400):
+            raise ConfigError(f"env.{key}", env[key], "must lie in (0, 86400] seconds")
+    if cfg.method.value == "gurobi":
+        try:
+            import gurobipy  # noqa: F401
+        except ImportError:
+            raise ConfigError("method", "gurobi", "gurobipy is not installed (pip install -c constraints.txt gurobipy==14.0.0)") from None
+
+
+def check_ranknet(name: str, lc) -> None:
+    """A learned-node-selection view's learner (configs/{ilp,milp,qcqp}_learner)."""
+    if lc is None:
+        raise ConfigError(name, None, "this env needs it: choose ranknet")
+    for key, lo, hi in (("epochs", 1, 10**6), ("patience", 1, 10**6), ("passes", 1, 1000)):
+        if not lo <= lc[key] <= hi:
+            raise ConfigError(f"{name}.{key}", lc[key], f"must lie in [{lo}, {hi}]")
+    if not 0 <= lc.beta <= 1:
+        raise ConfigError(f"{name}.beta", lc.beta, "must lie in [0, 1]")
+    if not math.isfinite(lc.learning_rate) or lc.learning_rate <= 0:
+        raise ConfigError(f"{name}.learning_rate", lc.learning_rate, "must be a finite number > 0")
+    if not lc.hidden or any(not 1 <= w <= 65536 for w in lc.hidden):
+        raise ConfigError(f"{name}.hidden", list(lc.hidden), "needs 1 or more layers of 1 to 65536 units")
 
 
 # ------------------------------------------------------------------------------- solutions on disk

@@ -16,7 +16,7 @@ from pathlib import Path
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import mvc
 from copier_run.combinatorial.cotrain import Result
-from copier_run.combinatorial.experiment import CombPlan
+from copier_run.combinatorial.experiment import CombPlan, check_common, check_ranknet
 from copier_run.combinatorial.mvc_views import Graph, GraphView, IlpView, gurobi, scip_default, two_approx
 from copier_run.errors import ConfigError
 
@@ -39,20 +39,9 @@ def make_mvc_plan(cfg) -> CombPlan:
         raise ConfigError("method", method, f"does not apply to env=mvc; choose one of {', '.join(METHODS)}")
     if env.scale not in mvc.SCALES:
         raise ConfigError("env.scale", env.scale, f"choose one of {', '.join(mvc.SCALES)}")
-    for key, lo, hi in (("node_budget", 1, 10**7), ("rounds", 1, 1000), ("instance_seed", 0, 2**31 - 1), ("label_jobs", 1, 256)):
-        if not lo <= env[key] <= hi:
-            raise ConfigError(f"env.{key}", env[key], f"must lie in [{lo}, {hi}]")
-    for key in ("labelled", "unlabelled", "validation", "test"):
-        if not 0 <= env.sizes[key] <= 10_000:
-            raise ConfigError(f"env.sizes.{key}", env.sizes[key], "must lie in [0, 10000]")
-    if env.sizes.labelled < 1 or env.sizes.test < 1:
-        raise ConfigError("env.sizes", dict(env.sizes), "needs at least one labelled and one test graph")
-    if env.sizes.unlabelled % env.rounds:
-        raise ConfigError("env.sizes.unlabelled", env.sizes.unlabelled,
-                          f"must split into env.rounds={env.rounds} equal batches (one per round)")
-    for key in ("label_time_limit", "best_time_limit"):
-        if not (math.isfinite(env[key]) and 0 < env[key] <= 86_400):
-            raise ConfigError(f"env.{key}", env[key], "must lie in (0, 86400] seconds")
+    if not 1 <= env.node_budget <= 10**7:
+        raise ConfigError("env.node_budget", env.node_budget, "must lie in [1, 10000000]")
+    check_common(cfg, "graph")
     if not 0 < env.edge_p <= 1:
         raise ConfigError("env.edge_p", env.edge_p, "must lie in (0, 1]")
     if not math.isfinite(cfg.lam) or cfg.lam < 0:
@@ -68,20 +57,7 @@ def make_mvc_plan(cfg) -> CombPlan:
     for key in ("learning_rate", "margin", "demo_c", "demo_decay", "eps_start", "eps_end"):
         if not math.isfinite(gl[key]) or gl[key] < 0 or (key == "learning_rate" and gl[key] == 0):
             raise ConfigError(f"graph_learner.{key}", gl[key], "must be a finite number > 0" if key == "learning_rate" else "must be a finite number >= 0")
-    for key, lo, hi in (("epochs", 1, 10**6), ("patience", 1, 10**6), ("passes", 1, 1000)):
-        if not lo <= il[key] <= hi:
-            raise ConfigError(f"ilp_learner.{key}", il[key], f"must lie in [{lo}, {hi}]")
-    if not 0 <= il.beta <= 1:
-        raise ConfigError("ilp_learner.beta", il.beta, "must lie in [0, 1]")
-    if not math.isfinite(il.learning_rate) or il.learning_rate <= 0:
-        raise ConfigError("ilp_learner.learning_rate", il.learning_rate, "must be a finite number > 0")
-    if not il.hidden or any(not 1 <= w <= 65536 for w in il.hidden):
-        raise ConfigError("ilp_learner.hidden", list(il.hidden), "needs 1 or more layers of 1 to 65536 units")
-    if method == "gurobi":
-        try:
-            import gurobipy  # noqa: F401
-        except ImportError:
-            raise ConfigError("method", method, "gurobipy is not installed (pip install -c constraints.txt gurobipy==14.0.0)") from None
+    check_ranknet("ilp_learner", il)
     stem = Path(cfg.results_dir) / "mvc" / env.scale / method / f"seed_{cfg.seed}"
     data = Path(env.data_dir) / env.scale / f"instances_{env.instance_seed}"
     return CombPlan(cfg, stem, data, MVC)

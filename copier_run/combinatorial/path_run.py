@@ -23,7 +23,7 @@ from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import path as pathlib_
 from copier_run.combinatorial.bnb_view import BnbView
 from copier_run.combinatorial.cotrain import Result
-from copier_run.combinatorial.experiment import CombPlan
+from copier_run.combinatorial.experiment import CombPlan, check_common, check_ranknet
 from copier_run.errors import ConfigError, RunError
 
 COLUMNS = ["round", "split", "map", "method", "objective", "nodes", "seconds", "gap", "crossings"]
@@ -66,44 +66,17 @@ def make_path_plan(cfg) -> CombPlan:
     if env.maps not in pathlib_.MAP_SPECS:
         raise ConfigError("env.maps", env.maps, f"choose one of {', '.join(pathlib_.MAP_SPECS)}")
     for key, lo, hi in (("waypoints", 2, 200), ("directions", 4, 720), ("milp_node_budget", 1, 10**7),
-                        ("qcqp_node_budget", 1, 10**7), ("rounds", 1, 1000), ("instance_seed", 0, 2**31 - 1),
-                        ("label_jobs", 1, 256)):
+                        ("qcqp_node_budget", 1, 10**7)):
         if not lo <= env[key] <= hi:
             raise ConfigError(f"env.{key}", env[key], f"must lie in [{lo}, {hi}]")
-    for key in ("labelled", "unlabelled", "validation", "test"):
-        if not 0 <= env.sizes[key] <= 10_000:
-            raise ConfigError(f"env.sizes.{key}", env.sizes[key], "must lie in [0, 10000]")
-    if env.sizes.labelled < 1 or env.sizes.test < 1:
-        raise ConfigError("env.sizes", dict(env.sizes), "needs at least one labelled and one test map")
-    if env.sizes.unlabelled % env.rounds:
-        raise ConfigError("env.sizes.unlabelled", env.sizes.unlabelled,
-                          f"must split into env.rounds={env.rounds} equal batches (one per round)")
+    check_common(cfg, "map")
     if not (math.isfinite(env.delta) and 0 < env.delta < 0.5):
         raise ConfigError("env.delta", env.delta, "must lie in (0, 0.5): a risk per constraint")
     for key, hi in (("sigma2", 1.0), ("big_m", 1e9)):
         if not (math.isfinite(env[key]) and 0 < env[key] <= hi):
             raise ConfigError(f"env.{key}", env[key], f"must lie in (0, {hi:g}]")
-    for key in ("label_time_limit", "best_time_limit"):
-        if not (math.isfinite(env[key]) and 0 < env[key] <= 86_400):
-            raise ConfigError(f"env.{key}", env[key], "must lie in (0, 86400] seconds")
     for name in ("milp_learner", "qcqp_learner"):
-        lc = cfg[name]
-        if lc is None:
-            raise ConfigError(name, None, "env=path_planning needs both learners")
-        for key, lo, hi in (("epochs", 1, 10**6), ("patience", 1, 10**6), ("passes", 1, 1000)):
-            if not lo <= lc[key] <= hi:
-                raise ConfigError(f"{name}.{key}", lc[key], f"must lie in [{lo}, {hi}]")
-        if not 0 <= lc.beta <= 1:
-            raise ConfigError(f"{name}.beta", lc.beta, "must lie in [0, 1]")
-        if not math.isfinite(lc.learning_rate) or lc.learning_rate <= 0:
-            raise ConfigError(f"{name}.learning_rate", lc.learning_rate, "must be a finite number > 0")
-        if not lc.hidden or any(not 1 <= w <= 65536 for w in lc.hidden):
-            raise ConfigError(f"{name}.hidden", list(lc.hidden), "needs 1 or more layers of 1 to 65536 units")
-    if method == "gurobi":
-        try:
-            import gurobipy  # noqa: F401
-        except ImportError:
-            raise ConfigError("method", method, "gurobipy is not installed (pip install -c constraints.txt gurobipy==14.0.0)") from None
+        check_ranknet(name, cfg[name])
     stem = Path(cfg.results_dir) / "path_planning" / scale_name(env) / method / f"seed_{cfg.seed}"
     data = Path(env.data_dir) / env.maps / f"instances_{env.instance_seed}"
     return CombPlan(cfg, stem, data, PATH)

@@ -1,0 +1,104 @@
+"""The committed path-planning reproduction (experiment=path_figure): every committed path passes the
+independent checker with the crossings its row reports, the table and figure are what comb_table.py
+makes from the committed CSVs, and the code still makes those CSVs (the SCIP baseline's test rows
+re-solved, and the co-trained views' first round-1 solves re-run from the committed round-0 models)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "results"
+RUNS = RESULTS / "path_planning" / "code_n20"
+METHODS = ("copier", "single", "retrospective", "scip")
+
+
+def _plan(method: str):
+    from omegaconf import OmegaConf
+
+    from copier_run.combinatorial.path_run import make_path_plan
+    from copier_run.config import RunConfig
+
+    stem = RUNS / method / "seed_0"
+    assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
+    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg.env.data_dir = str(RESULTS / "path_planning")  # the committed maps, wherever the clone is
+    return make_path_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
+
+
+def test_every_method_is_committed_at_the_documented_scale():
+    for method in METHODS:
+        plan, rows = _plan(method)
+        env = plan.cfg.env
+        assert (env.maps, env.waypoints, env.milp_node_budget, env.qcqp_node_budget) == ("code", 20, 500, 5000)
+        assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (10, 20, 5, 20)
+        test = rows[rows["split"] == "test"]
+        assert test["map"].nunique() == 20, method
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_committed_path_passes_the_checker_with_its_reported_crossings(method):
+    from copier_run.combinatorial import path
+    from copier_run.combinatorial.path_run import PATH, plan_spec
+
+    plan, rows = _plan(method)
+    spec = plan_spec(plan.cfg.env)
+    maps = {m.name: m for split in PATH.instances(plan).values() for m in split}
+    rows = rows.set_index(["round", "map", "method"])
+    n = 0
+    for p in sorted(plan.stem.with_suffix(".solutions").rglob("*.json")):
+        d = json.loads(p.read_text())
+        rnd = int(p.parent.parent.name.split("_")[1])
+        row = rows.loc[(rnd, d["map"], d["method"])]
+        if d["cost"] is None:
+            assert math.isnan(row["objective"])
+            continue
+        v = path.check_path(maps[d["map"]].m, d["waypoints"], d["cost"], spec)
+        assert v.feasible, (p, v.reason)
+        assert (row["objective"], int(row["crossings"])) == (d["cost"], v.crossings), p
+        n += 1
+    assert n > 0
+
+
+def test_committed_path_table_and_figure_regenerate_byte_for_byte(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "comb_table.py"), "--family", "path_planning",
+                        "--results", str(RESULTS), "--out", str(tmp_path), "--figure", str(tmp_path / "path.png")],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    for name in ("path.md", "path.csv"):
+        assert (tmp_path / name).read_bytes() == (RESULTS / "tables" / name).read_bytes(), name
+    assert (tmp_path / "path.png").read_bytes() == (RESULTS / "figures" / "path.png").read_bytes()
+
+
+def test_committed_scip_rows_are_what_the_code_solves():
+    from copier_run.combinatorial.path_run import PATH
+
+    plan, rows = _plan("scip")
+    test = rows[(rows["split"] == "test")].set_index("map")
+    for m in PATH.instances(plan)["test"][:2]:
+        r = PATH.baseline(plan, m)
+        assert (r.objective, r.nodes) == (test.loc[m.name, "objective"], test.loc[m.name, "nodes"]), m.name
+
+
+def test_committed_copier_round_1_starts_as_the_round_0_models_solve():
+    from copier_run.combinatorial import instances as instlib
+    from copier_run.combinatorial.experiment import models_dir
+    from copier_run.combinatorial.path_run import PATH
+
+    plan, rows = _plan("copier")
+    views = [PATH.view(plan, name) for name in ("milp", "qcqp")]
+    for v in views:
+        v.load(models_dir(plan, 0) / f"{v.name}.pt")
+    first_map = instlib.unlabelled_batches(PATH.instances(plan)["unlabelled"], plan.cfg.env.rounds)[0][0]
+    first = rows[(rows["round"] == 1)].set_index(["map", "method"])
+    for v in views:
+        r = v.solve(first_map)
+        assert (r.objective, r.nodes) == (first.loc[(first_map.name, v.name), "objective"],
+                                          first.loc[(first_map.name, v.name), "nodes"]), v.name
