@@ -82,7 +82,7 @@ reproduce-path: install
 
 # The two map generators measured: blocked straight lines, MILP sizes, solves (results/path/path_maps.csv).
 maps-path: install
-	$(PY) scripts/path_maps.py --time-limit 20 --out results/path/path_maps.csv
+	$(PY) scripts/path_maps.py --out results/path/path_maps.csv
 
 # The learned node selector against SCIP's default on both views (results/bench/nodesel_path.csv).
 bench-path: install
