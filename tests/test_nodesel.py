@@ -377,3 +377,27 @@ def test_dagger_early_stops_on_the_validation_instances():
     hist = out.ranknet.history
     # The kept weights are the best epoch's on the validation instances' pairs.
     assert bce_loss(out.ranknet, out.val_examples.good, out.val_examples.other) == pytest.approx(min(hist.val_loss), abs=1e-5)
+
+
+def test_dagger_with_the_validation_pairs_of_an_earlier_call_learns_the_same_ranker():
+    """Collected once or again, the validation set's oracle pairs are the same, so is the model."""
+    n, p, budget = 16, 0.35, 10
+    train_edges = [random_edges(n, p, 300 + s) for s in range(3)]
+    val_edges = [random_edges(n, p, 400 + s) for s in range(2)]
+    train = [vc_builder(n, e) for e in train_edges]
+    val = [vc_builder(n, e) for e in val_edges]
+    targets = [brute_force_vc(n, e)[1] for e in train_edges]
+    val_targets = [brute_force_vc(n, e)[1] for e in val_edges]
+    cfg = RankNetConfig(max_epochs=20, patience=5, seed=0)
+    first = dagger(train[:2], targets[:2], budget, passes=1, config=cfg, val_instances=val, val_targets=val_targets, seed=0)
+    again = dagger(train[2:], targets[2:], budget, passes=1, examples=first.examples, config=cfg,
+                   val_instances=val, val_targets=val_targets, seed=0)
+    # no validation instances given: only the cached pairs can make it early-stop as `again` did
+    # (without them DAgger would hold out a split of the training pairs instead)
+    cached = dagger(train[2:], targets[2:], budget, passes=1, examples=first.examples, config=cfg,
+                    seed=0, val_examples=first.val_examples)
+    split = dagger(train[2:], targets[2:], budget, passes=1, examples=first.examples, config=cfg, seed=0)
+    X = again.examples.good
+    assert np.array_equal(again.val_examples.good, cached.val_examples.good)
+    assert np.array_equal(again.ranknet.score(X), cached.ranknet.score(X))
+    assert not np.array_equal(split.ranknet.score(X), cached.ranknet.score(X))

@@ -30,6 +30,7 @@ class BnbView:
         self.model: ranknet.RankNet | None = None
         self.examples = None  # DAgger's aggregated pairs, over passes and rounds
         self.val: tuple[list, list] = ([], [])
+        self.val_examples = None  # the validation set's oracle pairs, collected once
 
     def _builders(self, insts: list):
         return [lambda i=i: self.build(i) for i in insts]
@@ -44,13 +45,14 @@ class BnbView:
         out = nodesel.dagger(self._builders(insts), targets, self.node_budget, passes=self.cfg.passes,
                              beta=self.cfg.beta, examples=self.examples, val_instances=vb or None,
                              val_targets=vt or None, config=self.config, seed=self.seed,
-                             extra_features=self.extra_features)
+                             extra_features=self.extra_features, val_examples=self.val_examples)
         if out is None:  # every solve ended at the root (tiny instances): nothing to rank, keep the model
             return
-        self.model, self.examples = out.ranknet, out.examples
+        self.model, self.examples, self.val_examples = out.ranknet, out.examples, out.val_examples
 
     def set_validation(self, pairs: list[tuple[Any, Any]]) -> None:
         self.val = (self._builders([i for i, _ in pairs]), [self.to_target(i, s) for i, s in pairs])
+        self.val_examples = None
 
     def pretrain(self, labelled: list[tuple[Any, Any]]) -> None:
         self.train(labelled)

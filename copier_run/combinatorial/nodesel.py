@@ -457,6 +457,7 @@ def dagger(
     config: RankNetConfig | None = None,
     seed: int = 0,
     extra_features: Callable[[object], Sequence[float]] | None = None,
+    val_examples: PairExamples | None = None,
 ) -> DaggerResult | None:
     """DAgger for node selection (None when no pass collected a training pair: every solve
     ended at the root, as on tiny instances, so there is nothing to rank).
@@ -468,14 +469,16 @@ def dagger(
     retrained from scratch on all pairs after each pass.  Early stopping uses the oracle pairs
     of the validation instances when given, else a split of the training pairs.
     Deterministic from `seed` (SCIP seed shift, mixing draws, and config.seed unless given).
+    `val_examples`: the validation pairs of an earlier call (the oracle's pairs do not change, so a
+    caller that trains every round collects them once instead of re-solving the validation set).
     """
     if len(instances) != len(targets):
         raise ValueError(f"{len(instances)} instances but {len(targets)} targets")
     if passes < 1:
         raise ValueError(f"passes must be >= 1, got {passes}")
     config = config or RankNetConfig(seed=seed)
-    val = None
-    if val_instances:
+    val = val_examples
+    if val is None and val_instances:
         if val_targets is None or len(val_targets) != len(val_instances):
             raise ValueError("val_instances need one target each")
         val = collect_oracle_pairs(val_instances, val_targets, node_budget, seed, extra_features)
