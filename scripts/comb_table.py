@@ -114,7 +114,7 @@ def figure(table: list[dict], path: Path, family: str = "mvc") -> None:
     import matplotlib.pyplot as plt
 
     scales = sorted({t["scale"] for t in table})
-    fig, axes = plt.subplots(1, len(scales), figsize=(5 * len(scales), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(scales), figsize=(5 * len(scales), 5.5), squeeze=False)
     for ax, scale in zip(axes[0], scales):
         cells = [t for t in table if t["scale"] == scale]
         ax.bar(range(len(cells)), [c["mean"] for c in cells], yerr=[c["std"] if math.isfinite(c["std"]) else 0 for c in cells])
