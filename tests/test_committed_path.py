@@ -1,8 +1,8 @@
 """The committed path-planning reproduction (experiment=path_figure): every committed path passes the
 independent checker with the crossings its row reports, the table and figure are what comb_table.py
 makes from the committed CSVs, and the code still makes those CSVs (the SCIP baseline's test rows
-re-solved). The learned views' models are not committed (19 MB per run of round 0, mostly DAgger's
-aggregated pairs); the MVC reproduction's test re-runs its learned views from committed models."""
+re-solved, and the co-trained views' first round-1 solves re-run from the committed round-0 ranking
+models; DAgger's aggregated pairs beside them, 19 MB, are not committed and solving needs none)."""
 
 from __future__ import annotations
 
@@ -86,3 +86,25 @@ def test_committed_scip_rows_are_what_the_code_solves():
     for m in PATH.instances(plan)["test"][:2]:
         r = PATH.baseline(plan, m)
         assert (r.objective, r.nodes) == (test.loc[m.name, "objective"], test.loc[m.name, "nodes"]), m.name
+
+
+def test_committed_copier_round_1_starts_as_the_round_0_models_solve():
+    from copier_run.combinatorial import instances as instlib
+    from copier_run.combinatorial.experiment import models_dir
+    from copier_run.combinatorial.path_run import PATH
+
+    plan, rows = _plan("copier")
+    views = [PATH.view(plan, name) for name in ("milp", "qcqp")]
+    for v in views:
+        v.load(models_dir(plan, 0) / f"{v.name}.pt")
+    batch = instlib.unlabelled_batches(PATH.instances(plan)["unlabelled"], plan.cfg.env.rounds)[0][:2]
+    first = rows[(rows["round"] == 1)].set_index(["map", "method"])
+    assert first.loc[[(m.name, v.name) for m in batch for v in views], "objective"].notna().sum() >= 3
+    for m, v in ((m, v) for m in batch for v in views):
+        r = v.solve(m)
+        row = first.loc[(m.name, v.name)]
+        assert r.nodes == row["nodes"], v.name
+        if r.feasible:
+            assert r.objective == row["objective"], v.name
+        else:  # no feasible path within the budget: NaN in the committed row
+            assert math.isnan(row["objective"]), v.name

@@ -68,9 +68,24 @@ class BnbView:
         self.train([(inst, d.solution) for inst, d in demos])
 
     def save(self, path: Path) -> None:
-        # The ranking model and DAgger's aggregated pairs (a resumed run keeps aggregating them).
-        th.save({"model": self.model, "examples": self.examples}, path)
+        # The ranking model, and beside it DAgger's aggregated pairs (a resumed run keeps
+        # aggregating them): the model is small enough to commit, the pairs are not (19 MB for a
+        # path-planning run's round 0).
+        th.save({"model": self.model}, path)
+        th.save({"examples": self.examples}, pairs_path(path))
 
     def load(self, path: Path) -> None:
         state = th.load(path, weights_only=False)
-        self.model, self.examples = state["model"], state["examples"]
+        self.model = state["model"]
+        if "examples" in state:  # one file holding both (models saved before the split)
+            self.examples = state["examples"]
+        elif pairs_path(path).exists():
+            self.examples = th.load(pairs_path(path), weights_only=False)["examples"]
+        else:  # only the model (e.g. committed for a test): solving works, DAgger starts afresh
+            self.examples = None
+
+
+def pairs_path(path: Path) -> Path:
+    """Where a view's DAgger pairs are saved beside its model (``ilp.pt`` -> ``ilp.pairs.pt``)."""
+    path = Path(path)
+    return path.with_name(path.stem + ".pairs.pt")
