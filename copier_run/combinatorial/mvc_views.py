@@ -21,7 +21,6 @@ import torch as th
 
 from copier_run.combinatorial import mvc, nodesel
 from copier_run.combinatorial.bnb_view import BnbView
-from copier_run.combinatorial.experiment import DoesNotFit
 from copier_run.combinatorial.cotrain import Result
 
 
@@ -114,26 +113,9 @@ def two_approx(inst: Graph) -> Result:
 
 
 def gurobi(inst: Graph, node_budget: int, seed: int) -> Result:
-    """Gurobi on the same ILP at the same node budget (optional: ``pip install gurobipy``).
+    """Gurobi on the same ILP at the same node budget (optional: ``pip install gurobipy``); raises
+    DoesNotFit when the size-limited licence refuses the model (the caller skips that graph)."""
+    from copier_run.combinatorial import gurobi_solve
 
-    The registry's gurobipy carries a size-limited licence (about 2000 rows and columns); a larger
-    model raises :class:`DoesNotFit` so that the caller skips that graph and says so.
-    """
-    import gurobipy as gp
-
-    tick = time.perf_counter()
-    with gp.Env(params={"OutputFlag": 0}) as env, gp.Model(env=env) as m:
-        m.Params.Threads, m.Params.Seed, m.Params.NodeLimit = 1, seed, node_budget
-        x = {v: m.addVar(vtype=gp.GRB.BINARY, name=f"x_{v}") for v in sorted(inst.G.nodes)}
-        for u, v in inst.G.edges:
-            m.addConstr(x[u] + x[v] >= 1)
-        m.setObjective(gp.quicksum(x.values()), gp.GRB.MINIMIZE)
-        try:
-            m.optimize()
-        except gp.GurobiError as exc:
-            if exc.errno == getattr(gp.GRB.Error, "SIZE_LIMIT_EXCEEDED", 10010):
-                raise DoesNotFit(f"{inst.name}: {len(x)} columns x {inst.G.number_of_edges()} rows exceed the gurobipy licence") from None
-            raise
-        cover = {v for v, var in x.items() if var.X > 0.5} if m.SolCount else None
-        nodes = int(m.NodeCount)
-    return checked(inst, "gurobi", cover, nodes, time.perf_counter() - tick)
+    res = gurobi_solve.solve(mvc.build_ilp(inst.G, seed)[0], node_budget, seed, inst.name)
+    return _decode_cover(inst, res, "gurobi")

@@ -57,13 +57,12 @@ from __future__ import annotations
 
 import math
 import re
-import time
 from typing import NamedTuple, Sequence
 
 import numpy as np
 from pyscipopt import Model, quicksum
 
-from .mvc_views import DoesNotFit
+from .experiment import DoesNotFit
 from .nodesel import RankedNodesel, solve_with_selector
 from .path import PlanSpec, linear_length
 
@@ -75,7 +74,7 @@ _XY_NAME = re.compile(r"^(?:t_)?([xy])_(\d+)$")  # SCIP names transformed variab
 
 __all__ = [
     "BIG_M", "DoesNotFit", "PathSolution", "QcqpFeatures", "assignment_to_waypoints", "branched_names", "build_milp",
-    "build_qcqp", "circle", "complete_milp", "faces", "gurobi_milp", "milp_target", "qcqp_target",
+    "build_qcqp", "best_faces", "circle", "complete_milp", "faces", "gurobi_milp", "milp_target", "qcqp_target",
     "solve_milp_scip", "solve_qcqp_scip", "waypoints_of",
 ]
 
@@ -217,21 +216,30 @@ def qcqp_target(waypoints, spec: PlanSpec) -> dict[str, float]:
     return {**{f"x_{k}": float(p[0]) for k, p in enumerate(w)}, **{f"y_{k}": float(p[1]) for k, p in enumerate(w)}}
 
 
-def milp_target(m: dict, waypoints, spec: PlanSpec) -> dict[str, float]:
-    """QCQP -> MILP: the waypoints plus one face per (segment, obstacle), z = 1 there, 0 elsewhere.
-
-    The face is the one with the largest min(slack at x_k, slack at x_{k+1}), slack = h.x - b - m_j:
-    satisfied at both ends whenever any face is, the least violated one otherwise.
-    """
-    target = qcqp_target(waypoints, spec)
+def best_faces(m: dict, waypoints, spec: PlanSpec) -> dict[tuple[int, int], tuple[int, float]]:
+    """{(segment k, obstacle i): (face, slack)}: the face with the largest min(slack at x_k, slack
+    at x_{k+1}), slack = h.x - b - m_j; its slack is >= 0 exactly when both ends clear that face."""
     w = np.asarray(waypoints, float)
+    out = {}
     for i, ob in enumerate(m["obstacles"]):
         fs = faces(ob)
         for k in range(spec.waypoints):
             slack = [min(h @ w[k] - b - spec.margin(k), h @ w[k + 1] - b - spec.margin(k + 1)) for h, b in fs]
             best = int(np.argmax(slack))
-            for f in range(len(fs)):
-                target[f"z_{k}_{i}_{f}"] = 1.0 if f == best else 0.0
+            out[(k, i)] = (best, float(slack[best]))
+    return out
+
+
+def milp_target(m: dict, waypoints, spec: PlanSpec) -> dict[str, float]:
+    """QCQP -> MILP: the waypoints plus one face per (segment, obstacle), z = 1 there, 0 elsewhere.
+
+    The face is `best_faces`': satisfied at both ends whenever any face is, the least violated one
+    otherwise.
+    """
+    target = qcqp_target(waypoints, spec)
+    for (k, i), (best, _) in best_faces(m, waypoints, spec).items():
+        for f in range(len(m["obstacles"][i])):
+            target[f"z_{k}_{i}_{f}"] = 1.0 if f == best else 0.0
     return target
 
 
@@ -278,51 +286,15 @@ def solve_qcqp_scip(m: dict, spec: PlanSpec, node_budget: int | None, seed: int 
 
 
 def gurobi_milp(m: dict, spec: PlanSpec, node_budget: int, seed: int = 0, big_m: float = BIG_M) -> PathSolution:
-    """Gurobi on the same MILP (single thread, NodeLimit = node_budget).
+    """Gurobi on the same MILP (single thread, NodeLimit = node_budget); raises DoesNotFit when
+    gurobipy's size-limited licence (about 2000 rows and columns) refuses the model."""
+    from .gurobi_solve import solve
 
-    Raises mvc_views.DoesNotFit when gurobipy's size-limited licence (about 2000 rows and columns)
-    refuses the model.
-    """
-    import gurobipy as gp
-
-    n, a = spec.waypoints, spec.max_move
-    tick = time.perf_counter()
-    with gp.Env(params={"OutputFlag": 0}) as env, gp.Model(env=env) as g:
-        g.Params.Threads, g.Params.Seed, g.Params.NodeLimit = 1, seed, node_budget
-        fixed = {0: m["start"], n: m["goal"]}
-        x, y = {}, {}
-        for k in range(n + 1):
-            lo = fixed[k] if k in fixed else (LO, LO)
-            hi = fixed[k] if k in fixed else (HI, HI)
-            x[k] = g.addVar(lb=lo[0], ub=hi[0], name=f"x_{k}")
-            y[k] = g.addVar(lb=lo[1], ub=hi[1], name=f"y_{k}")
-        d = {k: g.addVar(lb=0.0, name=f"d_{k}") for k in range(n)}
-        for k in range(n):
-            for v in (x, y):
-                g.addConstr(v[k + 1] - v[k] <= a)
-                g.addConstr(v[k + 1] - v[k] >= -a)
-            for t in spec.thetas():
-                g.addConstr(d[k] >= math.cos(t) * (x[k + 1] - x[k]) + math.sin(t) * (y[k + 1] - y[k]))
-        for i, ob in enumerate(m["obstacles"]):
-            fs = faces(ob)
-            for k in range(n):
-                z = [g.addVar(vtype=gp.GRB.BINARY, name=f"z_{k}_{i}_{f}") for f in range(len(fs))]
-                g.addConstr(gp.quicksum(z) >= 1)
-                for f, (h, b) in enumerate(fs):
-                    for j in (k, k + 1):
-                        g.addConstr(h[0] * x[j] + h[1] * y[j] >= b + spec.margin(j) - big_m * (1 - z[f]))
-        g.setObjective(gp.quicksum(d.values()), gp.GRB.MINIMIZE)
-        g.update()
-        try:
-            g.optimize()
-        except gp.GurobiError as exc:
-            if exc.errno == getattr(gp.GRB.Error, "SIZE_LIMIT_EXCEEDED", 10010):
-                raise DoesNotFit(f"{m.get('name') or 'map'}: {g.NumVars} columns x {g.NumConstrs} rows exceed the gurobipy licence") from None
-            raise
-        w = [[x[k].X, y[k].X] for k in range(n + 1)] if g.SolCount else None
-        nodes = int(g.NodeCount)
-    seconds = time.perf_counter() - tick
-    return PathSolution(w, linear_length(w, spec) if w is not None else None, nodes, seconds)
+    res = solve(build_milp(m, spec, seed, big_m)[0], node_budget, seed, m.get("name") or "map")
+    if res.assignment is None:
+        return PathSolution(None, None, res.nodes, res.seconds)
+    w = assignment_to_waypoints(res.assignment, spec)
+    return PathSolution(w, linear_length(w, spec), res.nodes, res.seconds)
 
 
 # ------------------------------------------------------------------------------- QCQP node features

@@ -17,8 +17,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import path as pathlib_
 from copier_run.combinatorial.bnb_view import BnbView
@@ -116,13 +114,7 @@ def faces_hold(m: dict, waypoints, spec: pathlib_.PlanSpec, tol: float = 1e-6) -
     (the MILP's disjunction): true for any MILP path, false for a QCQP path that needs completing."""
     from copier_run.combinatorial import path_models as pm
 
-    w = np.asarray(waypoints, float)
-    for ob in m["obstacles"]:
-        fs = pm.faces(ob)
-        for k in range(spec.waypoints):
-            if max(min(h @ w[k] - b - spec.margin(k), h @ w[k + 1] - b - spec.margin(k + 1)) for h, b in fs) < -tol:
-                return False
-    return True
+    return all(slack >= -tol for _, slack in pm.best_faces(m, waypoints, spec).values())
 
 
 # ------------------------------------------------------------------------------------- labels

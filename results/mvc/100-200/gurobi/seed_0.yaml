@@ -69,6 +69,8 @@ ilp_learner:
   patience: 5
   beta: 0.3
   passes: 2
+milp_learner: null
+qcqp_learner: null
 exchange:
   mode: interactive
   loss: kl
@@ -88,6 +90,6 @@ eval_deterministic: true
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results
-overwrite: false
-quiet: false
+overwrite: true
+quiet: true
 logger: csv

@@ -90,6 +90,6 @@ eval_deterministic: true
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results
-overwrite: false
-quiet: false
+overwrite: true
+quiet: true
 logger: csv
