@@ -262,7 +262,6 @@ class RunConfig:
     lam_final: float = 0.0
     eval_episodes: int = 10
     eval_every: int = 10  # iterations between evaluations (the last iteration is always evaluated)
-    eval_deterministic: bool = True
     checkpoint_every: int = 10  # iterations
     torch_threads: int = 1
     results_dir: str = "results/runs"
@@ -325,7 +324,7 @@ ENV_SCHEMAS = {Family.control.value: EnvConfig, Family.mvc.value: MvcEnvConfig,
 #: top-level keys and groups that belong to one family only (refused in the others)
 FAMILY_KEYS = {
     Family.control.value: ("views", "learner", "learner_a", "learner_b", "lam_schedule", "lam_final", "total_timesteps",
-                           "eval_episodes", "eval_every", "eval_deterministic", "diagnostics", "exchange.mode",
+                           "eval_episodes", "eval_every", "diagnostics", "exchange.mode",
                            "exchange.loss", "logger"),
     Family.mvc.value: ("graph_learner", "ilp_learner", "exchange.to"),
     Family.path_planning.value: ("milp_learner", "qcqp_learner", "exchange.to"),

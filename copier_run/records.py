@@ -27,8 +27,10 @@ COLUMNS = [
     "view",  # A, B, (C, ...) or full
     "timesteps",  # env steps this view's policy has been trained on
     "total_timesteps",  # env steps of the whole run
-    "return_mean",  # evaluation return over eval_episodes (NaN where not evaluated)
+    "return_mean",  # greedy evaluation return over eval_episodes (NaN where not evaluated)
     "return_std",
+    "stoch_return_mean",  # the same episodes with sampled actions (NaN where not evaluated)
+    "stoch_return_std",
     "train_return_mean",  # mean return of the training episodes completed this iteration
     "kl",  # mean KL(partner || view) on the view's visited states (NaN without partners)
     "aux_loss",  # mean auxiliary loss C over this iteration's gradient steps (NaN if none)

@@ -360,21 +360,27 @@ def iteration(plan: Plan, agents: list[Agent], it: int, timing: dict) -> tuple[l
         train_ret = float(np.mean(rollouts[a.name].episode_returns)) if rollouts[a.name].episode_returns else float("nan")
         actor = NumpyActor(a.learner.policy) if evaluated else None
         for label, inputs in a.eval_inputs:
-            mean = std = float("nan")
+            ev = {"return_mean": float("nan"), "return_std": float("nan"),
+                  "stoch_return_mean": float("nan"), "stoch_return_std": float("nan")}
             steps = 0
             if evaluated:
-                rng = np.random.default_rng(EVAL_SEED + it)  # stochastic evaluation leaves training RNGs alone
+                # Both metrics on the same episode seeds: greedy (ours) and sampled actions (what
+                # the policy does in training, the closest to garage's reported return). The
+                # sampling RNG is the evaluation's own, so training RNGs are left alone.
+                for prefix, deterministic in (("", True), ("stoch_", False)):
+                    rng = np.random.default_rng(EVAL_SEED + it)
 
-                def act(o, _a=actor, _in=inputs, _rng=rng):
-                    return _a.act(_in(o), _rng, deterministic=cfg.eval_deterministic)
+                    def act(o, _a=actor, _in=inputs, _rng=rng, _det=deterministic):
+                        return _a.act(_in(o), _rng, deterministic=_det)
 
-                rets, steps = evaluate(a.eval_envs, act, cfg.eval_episodes, EVAL_SEED, plan.action_space)
-                mean, std = float(np.mean(rets)), float(np.std(rets))
-                returns[label] = mean
+                    rets, n = evaluate(a.eval_envs, act, cfg.eval_episodes, EVAL_SEED, plan.action_space)
+                    ev[f"{prefix}return_mean"], ev[f"{prefix}return_std"] = float(np.mean(rets)), float(np.std(rets))
+                    steps += n
+                returns[label] = ev["return_mean"]
             d = diag.get(label, {})
             rows.append({
                 "iteration": it, "view": label, "timesteps": a.learner.model.num_timesteps, "total_timesteps": total,
-                "return_mean": mean, "return_std": std, "train_return_mean": train_ret,
+                **ev, "train_return_mean": train_ret,
                 "kl": d.get("kl", float("nan")), "aux_loss": float(np.mean(hist)) if hist else float("nan"),
                 "lam": lam if a.learner.aux.targets is not None else 0.0,
                 "teacher": teacher if (teacher and label != teacher and a.learner.aux.targets is not None) else "",

@@ -1,6 +1,6 @@
 """Features of the CLI that the other tests leave alone, end to end through ``copier-run``.
 
-lam_schedule=linear, eval_deterministic=false, torch_threads=2, a finite Theorem 2 bound with a
+lam_schedule=linear, greedy and sampled evaluation, torch_threads=2, a finite Theorem 2 bound with a
 small diagnostics.policy_bits, the metadata JSON, wall time across a kill -9 and resume,
 scripts/summarize.py, ``--cfg job``, Swimmer, and env=gym. Independent runs are launched two at a
 time (run_many); every budget is tiny.
@@ -51,9 +51,10 @@ def runs(tmp_path_factory):
         # two seeds in one results_dir (for summarize.py), both with |pi| = 1 bit
         "cp": (base / "cp", [*CARTPOLE, "diagnostics.policy_bits=1"]),
         "cp_seed1": (base / "cp", [*CARTPOLE, "diagnostics.policy_bits=1", "seed=1"]),
-        # the default |pi| (32 bits per parameter) and sampled evaluation actions, twice
-        "stoch": (base / "stoch", [*CARTPOLE, "eval_deterministic=false"]),
-        "stoch2": (base / "stoch2", [*CARTPOLE, "eval_deterministic=false"]),
+        # the default |pi| (32 bits per parameter), twice, and once evaluated only at the end
+        "stoch": (base / "stoch", CARTPOLE),
+        "stoch2": (base / "stoch2", CARTPOLE),
+        "rare_eval": (base / "rare_eval", [*CARTPOLE, "eval_every=100"]),
         "swimmer": (base / "swimmer", SWIMMER),
     }
     return run_many(jobs)
@@ -121,18 +122,31 @@ def test_env_gym_cartpole_run_completes_under_its_gymnasium_id(runs):
 
 
 def test_stochastic_evaluation_differs_from_greedy_and_repeats(runs):
-    greedy, stoch, stoch2 = cp_rows(runs["cp"]), cp_rows(runs["stoch"]), cp_rows(runs["stoch2"])
+    stoch, stoch2 = cp_rows(runs["stoch"]), cp_rows(runs["stoch2"])
     # the same command twice: the same rows
     assert without_wall(stoch2) == without_wall(stoch)
-    ev = [i for i, row in enumerate(greedy) if not nan(row["return_mean"])]
+    ev = [i for i, row in enumerate(stoch) if not nan(row["return_mean"])]
     assert len(ev) == 4  # iterations 5 and 10, views A and B
-    assert [i for i, row in enumerate(stoch) if not nan(row["return_mean"])] == ev
+    assert [i for i, row in enumerate(stoch) if not nan(row["stoch_return_mean"])] == ev
+    assert all(1 <= float(stoch[i]["stoch_return_mean"]) <= 500 for i in ev)  # CartPole's range
     # sampled actions give other episodes than greedy ones (measured: all four returns differ)
-    assert [greedy[i]["return_mean"] for i in ev] != [stoch[i]["return_mean"] for i in ev]
-    # evaluation has its own RNG and envs: training and diagnostics are untouched by it (and by
-    # policy_bits, which only enters the bound)
-    cols = (*EVAL_COLS, "theorem2_bound")
-    assert drop(stoch, cols) == drop(greedy, cols)
+    assert [stoch[i]["return_mean"] for i in ev] != [stoch[i]["stoch_return_mean"] for i in ev]
+
+
+def test_evaluation_leaves_training_alone(runs):
+    # evaluated at iterations 5 and 10 against only at 10: evaluation has its own RNG and envs, so
+    # every training and diagnostic column is the same, and so are the evaluations at iteration 10
+    often, rare = cp_rows(runs["stoch"]), cp_rows(runs["rare_eval"])
+    assert_complete(rare, ["A", "B"], CP_ITERS)
+    assert [i for i, row in enumerate(rare) if not nan(row["return_mean"])] == [2 * CP_ITERS - 2, 2 * CP_ITERS - 1]
+    mid = [i for i, row in enumerate(often) if int(row["iteration"]) == 5]
+    for i in mid:
+        for c in (*EVAL_COLS, "stoch_return_mean", "stoch_return_std"):
+            often[i][c] = rare[i][c]
+    assert without_wall(often) == without_wall(rare)
+    # policy_bits only enters the bound: with it dropped, the 1-bit run's rows are the same
+    cols = ("theorem2_bound",)
+    assert drop(cp_rows(runs["cp"]), cols) == drop(often, cols)
 
 
 def bound_by_brute_force(agreement: float, bound: float, n: int, k: int, bits: float, sigma: float) -> list:

@@ -84,7 +84,6 @@ lam_schedule: constant
 lam_final: 0.0
 eval_episodes: 10
 eval_every: 10
-eval_deterministic: true
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results
