@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install install-ray run test bench table-control fig-control reproduce-control smoke-mvc reproduce-mvc \
+.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc \
 	bench-mvc table-mvc fig-mvc smoke-path reproduce-path maps-path bench-path table-path fig-path clean
 
 install: $(STAMP)
@@ -31,13 +31,29 @@ test: install
 bench: install
 	$(PY) scripts/bench.py --steps 200000 --memory
 
-# The control experiment's Appendix table (control.md/.tex/.csv) and Figure 4 (control.png/.pdf)
-# from the runs under results/control (see scripts/control_table.py, scripts/control_figure.py).
+# The control experiment's Appendix table in three metrics, with IQM, P(CoPiEr > PG) and the
+# claims table (results/tables/control*.{md,tex,csv}), and Figure 4 (control.png/.pdf: greedy
+# return; control_train.png/.pdf: the training-episode return, the closest to the paper's metric).
 table-control: install
 	$(PY) scripts/control_table.py --results results/control --out results/tables
+	$(PY) scripts/control_claims.py --results results/control --out results/tables
 
 fig-control: install
 	$(PY) scripts/control_figure.py --results results/control --out results/figures
+	$(PY) scripts/control_figure.py --results results/control --out results/figures --metric train
+
+# The held-out sweeps (seeds 100-102) that chose Swimmer's learner and each env's lam, then their
+# table (results/tables/sweep.{md,csv}). Swimmer's lam runs use the learner configs/env/swimmer.yaml
+# holds, which the first two commands chose.
+sweep-control: install
+	$(VENV)/bin/copier-run experiment=sweep_swimmer env.learner.n_steps=256 env.learner.n_envs=8
+	$(VENV)/bin/copier-run experiment=sweep_swimmer env.learner.n_steps=1000 env.learner.n_envs=2
+	$(VENV)/bin/copier-run experiment=sweep_lam
+	$(VENV)/bin/copier-run experiment=sweep_lam method=single 'lam=$${env.lam}' results_dir=results/sweeps/lam/single
+	$(MAKE) table-sweep
+
+table-sweep: install
+	$(PY) scripts/sweep_table.py --results results/sweeps --out results/tables
 
 # The paper's control experiment: the sweep (skips complete runs, resumes killed ones), then the
 # table and the figure from its per-seed CSVs.

@@ -19,7 +19,7 @@ from pathlib import Path
 from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
 
 #: the CSV columns written as ``copier/<column>`` scalars (NaN values are skipped)
-COLUMNS = ("return_mean", "train_return_mean", "kl", "aux_loss", "lam", "entropy", "agreement", "theorem2_bound", "wall_time_s")
+COLUMNS = ("return_mean", "stoch_return_mean", "train_return_mean", "kl", "aux_loss", "lam", "entropy", "agreement", "theorem2_bound", "wall_time_s")
 TAG = "copier/"
 
 

@@ -48,20 +48,32 @@ METHODS = ["copier", "single", "union", "full"]
 METHOD_VIEWS = {"copier": ("A", "B"), "single": ("A", "B"), "union": ("A", "B"), "full": ("full",)}
 #: x axis of Figure 4: the env steps the compared method used (CoPiEr: both views' samples)
 X_COLUMN = {"copier": "total_timesteps", "single": "timesteps", "union": "timesteps", "full": "timesteps"}
-DEFAULT_SEEDS = [0, 1, 2, 3, 4]
+DEFAULT_SEEDS = list(range(10))
+#: metric -> (column, what it is). "train" is the one closest to garage's AverageReturn, which the
+#: paper reports: the mean return of the episodes sampled for training in the iteration.
+METRICS = {
+    "greedy": ("return_mean", "greedy evaluation return (the policy's mean action, 10 fixed episode seeds)"),
+    "stochastic": ("stoch_return_mean", "sampled-action evaluation return (the same 10 episode seeds)"),
+    "train": ("train_return_mean", "mean return of the training episodes completed in the last iteration "
+              "(the closest to garage's AverageReturn, the paper's metric)"),
+}
 
 INT_COLUMNS = ["iteration", "timesteps", "total_timesteps"]
 TEXT_COLUMNS = ["view", "teacher"]
 FLOAT_COLUMNS = [c for c in COLUMNS if c not in INT_COLUMNS + TEXT_COLUMNS]
 
 
-def parse_args(argv: list[str] | None, prog: str, description: str, out: str, outputs: str) -> argparse.Namespace:
+def parse_args(argv: list[str] | None, prog: str, description: str, out: str, outputs: str, figure: bool = False) -> argparse.Namespace:
     """The command line both scripts share: where the runs are, where ``outputs`` go, the seeds."""
     ap = argparse.ArgumentParser(prog=prog, description=description)
     ap.add_argument("--results", type=Path, default=Path("results/control"), help="the control runs (default results/control)")
     ap.add_argument("--out", type=Path, default=Path(out), help=f"where {outputs} go (default {out})")
-    ap.add_argument("--seeds", type=int, nargs="+", default=DEFAULT_SEEDS, help="seeds expected per cell (default 0 1 2 3 4)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=DEFAULT_SEEDS, help="seeds expected per cell (default 0..9)")
     ap.add_argument("--strict", action="store_true", help="missing cells or seeds are errors (exit 2)")
+    if figure:
+        ap.add_argument("--metric", choices=list(METRICS), default="greedy", help="the return plotted (default greedy)")
+        ap.add_argument("--band", choices=["iqm", "std"], default="iqm",
+                        help="iqm: IQM and its 95%% bootstrap interval (default); std: the paper's mean +- 1 std")
     return ap.parse_args(argv)
 
 
@@ -142,8 +154,9 @@ def read_run(csv_path: Path, method: str) -> pd.DataFrame:
     for r in records:
         if r["iteration"] != n_iter:
             continue
-        if not math.isfinite(r["return_mean"]):
-            raise DataError(csv_path, f"malformed: view {r['view']}: return_mean at the last iteration {n_iter} is {r['return_mean']}")
+        for col in ("return_mean", "stoch_return_mean"):
+            if not math.isfinite(r[col]):
+                raise DataError(csv_path, f"malformed: view {r['view']}: {col} at the last iteration {n_iter} is {r[col]}")
         if method == "copier" and not math.isfinite(r["kl"]):
             raise DataError(csv_path, f"malformed: view {r['view']}: kl at the last iteration {n_iter} is {r['kl']}")
     return pd.DataFrame.from_records(records, columns=COLUMNS)
@@ -211,12 +224,20 @@ def load(results: Path, seeds: list[int]) -> Results:
 
 
 def finals(cell: Cell, view: str, column: str = "return_mean") -> list[float]:
-    """``column`` at the last iteration of ``view``, one value per seed found, in seed order."""
+    """``column`` at the last iteration of ``view``, one value per seed found, in seed order.
+
+    ``train_return_mean`` is NaN in an iteration that completed no training episode; for it the
+    last iteration that completed one counts (NaN only if none did).
+    """
     out = []
     for s in sorted(cell.runs):
         d = cell.runs[s]
-        last = d[(d["iteration"] == d["iteration"].max()) & (d["view"] == view)]
-        out.append(float(last[column].iloc[0]))
+        d = d[d["view"] == view].sort_values("iteration")
+        if column == "train_return_mean":
+            d = d[d[column].notna()]
+            out.append(float(d[column].iloc[-1]) if len(d) else float("nan"))
+        else:
+            out.append(float(d[column].iloc[-1]))
     return out
 
 

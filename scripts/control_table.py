@@ -1,22 +1,24 @@
 """The control experiment's table (Appendix, "Discrete/continuous control results in tabular form").
 
-    python scripts/control_table.py --results results/control --out results/tables [--seeds 0 1 2 3 4] [--strict]
+    python scripts/control_table.py --results results/control --out results/tables [--seeds 0 .. 9] [--strict]
 
 Reads ``<results>/<env>/<views>/<method>/seed_<seed>.csv`` for env acrobot (views first_second),
 swimmer and hopper (odd_even), method copier, single, union, full, and writes to ``--out``:
 
-- ``control.md`` and ``control.tex``: first the paper's table (rows A (CoPiEr), A (PG), A (All),
-  B (CoPiEr), B (PG), B (All), A + B; columns Acrobot, Swimmer, Hopper; cells "mean ± std" of the
-  evaluation return at the last iteration over seeds, sample std with ddof=1, 2 decimals), then the
-  interquartile mean (``scipy.stats.trim_mean(x, 0.25)``) with its 95% percentile bootstrap
-  confidence interval (``scipy.stats.bootstrap``, 9999 resamples, a fresh ``numpy`` generator
-  seeded with 0 for every cell) and a last row with the final KL between the CoPiEr views (per seed
-  the mean of views A's and B's ``kl`` at the last iteration, then the mean over seeds).
-- ``control.csv``: tidy, one row per (row, env) with columns row, env, mean, std, n, n_expected,
-  iqm, ci_low, ci_high; ``env`` is the folder name (acrobot, swimmer, hopper). The rows of the
-  return table come first, in table order, then ``row = "final KL (CoPiEr)"`` per env (its mean,
-  std, IQM and CI are those of the per-seed KL values). Floats are written ``%.6f`` ("nan" where
-  undefined: std and CI need two seeds, every statistic needs one).
+- ``control.md`` and ``control.tex``: for each metric of ``control_data.METRICS`` (greedy
+  evaluation, sampled-action evaluation, training episodes: the last is the closest to the paper's
+  garage metric) the paper's table (rows A (CoPiEr), A (PG), A (All), B (CoPiEr), B (PG), B (All),
+  A + B; columns Acrobot, Swimmer, Hopper; cells "mean ± std" of the metric at the last iteration
+  over seeds, sample std with ddof=1, 2 decimals), then the interquartile mean with its 95%
+  bootstrap interval, then P(CoPiEr > PG) per view with its stratified bootstrap interval
+  (``control_stats.py``); last, the final KL between the CoPiEr views (per seed the mean of views
+  A's and B's ``kl`` at the last iteration; mean, and the IQM with its interval, over seeds).
+- ``control.csv``: tidy, one row per (metric, row, env) with columns metric, row, env, mean, std,
+  n, n_expected, iqm, ci_low, ci_high; ``env`` is the folder name (acrobot, swimmer, hopper). The
+  rows of each metric come in table order, then ``metric = "kl"``, ``row = "final KL (CoPiEr)"``
+  per env. Floats are written ``%.6f`` ("nan" where undefined: std and CI need two seeds, every
+  statistic needs one).
+- ``control_poi.csv``: tidy, one row per (metric, env, view): poi, ci_low, ci_high, n_copier, n_pg.
 
 A cell built from fewer seeds than asked says so ("−86.44 ± 10.80 (n=3 of 5)"); a cell without
 any run shows "—". Both are reported on stderr; with ``--strict`` they are errors (exit 2, nothing
@@ -35,26 +37,19 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 # scripts/ is not a package: make the shared reader next to this file importable however the
 # script is started (python scripts/control_table.py, or loaded by path from the tests).
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import control_data as cd  # noqa: E402
+import control_stats as st  # noqa: E402
 
 PROG = "control_table"
-BOOTSTRAP_SEED = 0
-N_RESAMPLES = 9999
-CONFIDENCE = 0.95
 KL_ROW = "final KL (CoPiEr)"
-CSV_COLUMNS = ["row", "env", "mean", "std", "n", "n_expected", "iqm", "ci_low", "ci_high"]
+CSV_COLUMNS = ["metric", "row", "env", "mean", "std", "n", "n_expected", "iqm", "ci_low", "ci_high"]
+POI_COLUMNS = ["metric", "env", "view", "poi", "ci_low", "ci_high", "n_copier", "n_pg"]
 DASH = "—"
 MINUS = "−"  # U+2212, as typeset
-
-
-def iqm(x, axis=-1):
-    """The interquartile mean: the mean of the middle 50% (scipy's 25% trimmed mean)."""
-    return stats.trim_mean(x, 0.25, axis=axis)
 
 
 def summary(values: list[float], n_expected: int) -> dict:
@@ -65,26 +60,37 @@ def summary(values: list[float], n_expected: int) -> dict:
     out = {"mean": nan, "std": nan, "n": n, "n_expected": n_expected, "iqm": nan, "ci_low": nan, "ci_high": nan}
     if n >= 1:
         out["mean"] = float(np.mean(x))
-        out["iqm"] = float(iqm(x))
+        out["iqm"], out["ci_low"], out["ci_high"] = st.iqm_ci(x)
     if n >= 2:
         out["std"] = float(np.std(x, ddof=1))
-        ci = stats.bootstrap(
-            (x,), iqm, n_resamples=N_RESAMPLES, vectorized=True, confidence_level=CONFIDENCE,
-            method="percentile", rng=np.random.default_rng(BOOTSTRAP_SEED),
-        ).confidence_interval
-        out["ci_low"], out["ci_high"] = float(ci.low), float(ci.high)
     return out
 
 
 def compute(res: cd.Results) -> list[dict]:
-    """The table's statistics: the 7 x 3 return cells in table order, then the KL row per env."""
+    """The table's statistics: per metric the 7 x 3 return cells in table order, then the KL row per env."""
     out = []
     n_exp = len(res.seeds)
-    for label, method, view in cd.ROWS:
-        for env, _, _ in cd.ENVS:
-            out.append({"row": label, "env": env, **summary(cd.finals(res.cells[(env, method)], view), n_exp)})
+    for metric, (column, _) in cd.METRICS.items():
+        for label, method, view in cd.ROWS:
+            for env, _, _ in cd.ENVS:
+                values = cd.finals(res.cells[(env, method)], view, column)
+                out.append({"metric": metric, "row": label, "env": env, **summary(values, n_exp)})
     for env, _, _ in cd.ENVS:
-        out.append({"row": KL_ROW, "env": env, **summary(cd.final_kl(res.cells[(env, "copier")]), n_exp)})
+        out.append({"metric": "kl", "row": KL_ROW, "env": env, **summary(cd.final_kl(res.cells[(env, "copier")]), n_exp)})
+    return out
+
+
+def compute_poi(res: cd.Results) -> list[dict]:
+    """P(CoPiEr > PG) on each view, per metric and env."""
+    out = []
+    for metric, (column, _) in cd.METRICS.items():
+        for env, _, _ in cd.ENVS:
+            for view in ("A", "B"):
+                x = cd.finals(res.cells[(env, "copier")], view, column)
+                y = cd.finals(res.cells[(env, "single")], view, column)
+                p, lo, hi = st.poi_ci(x, y)
+                out.append({"metric": metric, "env": env, "view": view, "poi": p, "ci_low": lo, "ci_high": hi,
+                            "n_copier": len(x), "n_pg": len(y)})
     return out
 
 
@@ -144,46 +150,69 @@ def kl_tex(s: dict) -> str:
     return "---" if s["n"] == 0 else f"${num(s['mean'], '.4g')}$" + note(s, tex=True)
 
 
-def grid(table: list[dict]) -> dict[tuple[str, str], dict]:
-    return {(s["row"], s["env"]): s for s in table}
+def grid(table: list[dict], metric: str) -> dict[tuple[str, str], dict]:
+    return {(s["row"], s["env"]): s for s in table if s["metric"] == metric}
 
 
-def markdown(table: list[dict], seeds: list[int]) -> str:
-    g = grid(table)
+def poi_md(p: dict) -> str:
+    if p["n_copier"] == 0 or p["n_pg"] == 0:
+        return DASH
+    body = num(p["poi"])
+    if math.isfinite(p["ci_low"]):
+        body += f" [{num(p['ci_low'])}, {num(p['ci_high'])}]"
+    return body
+
+
+def poi_tex(p: dict) -> str:
+    if p["n_copier"] == 0 or p["n_pg"] == 0:
+        return "---"
+    body = f"${num(p['poi'])}"
+    if math.isfinite(p["ci_low"]):
+        body += f"\\ [{num(p['ci_low'])}, {num(p['ci_high'])}]"
+    return body + "$"
+
+
+def markdown(table: list[dict], pois: list[dict], seeds: list[int]) -> str:
     head = "| | " + " | ".join(t for _, t, _ in cd.ENVS) + " |"
     rule = "|---|" + "---|" * len(cd.ENVS)
     seed_list = " ".join(map(str, seeds))
     lines = [
-        "# Control experiment (Section 6.1): final evaluation return",
+        "# Control experiment (Section 6.1): final returns",
         "",
-        f"Evaluation return at the last iteration, mean ± sample std (ddof=1) over seeds {seed_list} "
-        f"(n={len(seeds)} per cell unless noted; {DASH}: no runs).",
-        "",
-        head,
-        rule,
+        f"Seeds {seed_list} (n={len(seeds)} per cell unless noted; {DASH}: no runs). IQM: "
+        f"scipy.stats.trim_mean(x, 0.25); [95% CI]: scipy.stats.bootstrap, percentile method, "
+        f"{st.N_RESAMPLES} resamples, seed {st.BOOTSTRAP_SEED}. P(CoPiEr > PG): the probability that a "
+        f"CoPiEr run beats a single-view PG run on the same view (ties count 1/2; Mann-Whitney U / "
+        f"(n m)), its interval by resampling each method's seeds independently (rliable's stratified bootstrap).",
     ]
-    for label, _, _ in cd.ROWS:
-        lines.append(f"| {label} | " + " | ".join(cell_md(g[(label, env)]) for env, _, _ in cd.ENVS) + " |")
+    for metric, (_, what) in cd.METRICS.items():
+        g = grid(table, metric)
+        lines += ["", f"## Metric `{metric}`: {what}", "", "Mean ± sample std (ddof=1):", "", head, rule]
+        for label, _, _ in cd.ROWS:
+            lines.append(f"| {label} | " + " | ".join(cell_md(g[(label, env)]) for env, _, _ in cd.ENVS) + " |")
+        lines += ["", "IQM [95% CI]:", "", head, rule]
+        for label, _, _ in cd.ROWS:
+            lines.append(f"| {label} | " + " | ".join(iqm_md(g[(label, env)]) for env, _, _ in cd.ENVS) + " |")
+        lines += ["", "P(CoPiEr > PG) [95% CI]:", "", head, rule]
+        for view in ("A", "B"):
+            cells = {p["env"]: p for p in pois if p["metric"] == metric and p["view"] == view}
+            lines.append(f"| view {view} | " + " | ".join(poi_md(cells[env]) for env, _, _ in cd.ENVS) + " |")
+    g = grid(table, "kl")
     lines += [
         "",
-        "## Interquartile mean and 95% bootstrap confidence interval",
+        "## Final KL between the CoPiEr views",
         "",
-        f"IQM (scipy.stats.trim_mean(x, 0.25)) [95% CI: scipy.stats.bootstrap, percentile method, "
-        f"{N_RESAMPLES} resamples, seed {BOOTSTRAP_SEED}] of the final evaluation return over seeds {seed_list}. "
-        f"Last row: the final KL between the CoPiEr views (per seed the mean over views A and B of kl "
-        f"at the last iteration; mean over seeds).",
+        "Per seed the mean over views A and B of kl at the last iteration; mean and IQM [95% CI] over seeds.",
         "",
         head,
         rule,
+        "| mean | " + " | ".join(kl_md(g[(KL_ROW, env)]) for env, _, _ in cd.ENVS) + " |",
+        "| IQM | " + " | ".join(iqm_md(g[(KL_ROW, env)], ".4g") for env, _, _ in cd.ENVS) + " |",
     ]
-    for label, _, _ in cd.ROWS:
-        lines.append(f"| {label} | " + " | ".join(iqm_md(g[(label, env)]) for env, _, _ in cd.ENVS) + " |")
-    lines.append(f"| {KL_ROW} | " + " | ".join(kl_md(g[(KL_ROW, env)]) for env, _, _ in cd.ENVS) + " |")
     return "\n".join(lines) + "\n"
 
 
-def latex(table: list[dict], seeds: list[int]) -> str:
-    g = grid(table)
+def latex(table: list[dict], pois: list[dict], seeds: list[int]) -> str:
     seed_list = " ".join(map(str, seeds))
     cols = "|c|" + "c|" * len(cd.ENVS)
     head = "    & " + " & ".join(t for _, t, _ in cd.ENVS) + " \\\\"
@@ -194,30 +223,41 @@ def latex(table: list[dict], seeds: list[int]) -> str:
             out += [f"    {r} \\\\", "    \\hline"]
         return out + ["\\end{tabular}"]
 
-    first = [f"{label} & " + " & ".join(cell_tex(g[(label, env)]) for env, _, _ in cd.ENVS) for label, _, _ in cd.ROWS]
-    second = [f"{label} & " + " & ".join(iqm_tex(g[(label, env)]) for env, _, _ in cd.ENVS) for label, _, _ in cd.ROWS]
-    second.append(f"{KL_ROW} & " + " & ".join(kl_tex(g[(KL_ROW, env)]) for env, _, _ in cd.ENVS))
-    lines = [
-        f"% scripts/control_table.py: final evaluation return over seeds {seed_list}; do not edit.",
-        "% Mean $\\pm$ sample std (ddof=1); --- where no runs exist.",
-        *tabular(first),
-        "",
-        f"% IQM [95% percentile bootstrap CI, {N_RESAMPLES} resamples, seed {BOOTSTRAP_SEED}]; "
-        "last row: final KL between the CoPiEr views.",
-        *tabular(second),
-    ]
+    lines = [f"% scripts/control_table.py: final returns over seeds {seed_list}; do not edit."]
+    for metric, (_, what) in cd.METRICS.items():
+        g = grid(table, metric)
+        first = [f"{label} & " + " & ".join(cell_tex(g[(label, env)]) for env, _, _ in cd.ENVS) for label, _, _ in cd.ROWS]
+        second = [f"{label} & " + " & ".join(iqm_tex(g[(label, env)]) for env, _, _ in cd.ENVS) for label, _, _ in cd.ROWS]
+        for view in ("A", "B"):
+            cells = {p["env"]: p for p in pois if p["metric"] == metric and p["view"] == view}
+            second.append(f"P(CoPiEr $>$ PG), {view} & " + " & ".join(poi_tex(cells[env]) for env, _, _ in cd.ENVS))
+        lines += [
+            "",
+            f"% metric {metric}: {what}. Mean $\\pm$ sample std (ddof=1); --- where no runs exist.",
+            *tabular(first),
+            "",
+            f"% metric {metric}: IQM [95% percentile bootstrap CI, {st.N_RESAMPLES} resamples, seed {st.BOOTSTRAP_SEED}]; "
+            "P(CoPiEr > PG) [95% stratified bootstrap CI].",
+            *tabular(second),
+        ]
+    g = grid(table, "kl")
+    lines += ["", "% final KL between the CoPiEr views (mean over seeds).",
+              *tabular([f"{KL_ROW} & " + " & ".join(kl_tex(g[(KL_ROW, env)]) for env, _, _ in cd.ENVS)])]
     return "\n".join(lines) + "\n"
 
 
-def tidy_csv(table: list[dict]) -> str:
+def fmt(v) -> str:
+    if isinstance(v, str) or isinstance(v, int):
+        return str(v)
+    return "nan" if math.isnan(v) else num(v, ".6f")
+
+
+def tidy_csv(rows: list[dict], columns: list[str]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(CSV_COLUMNS)
-    for s in table:
-        w.writerow([
-            s[c] if c in ("row", "env", "n", "n_expected") else ("nan" if math.isnan(s[c]) else num(s[c], ".6f"))
-            for c in CSV_COLUMNS
-        ])
+    w.writerow(columns)
+    for s in rows:
+        w.writerow([fmt(s[c]) for c in columns])
     return buf.getvalue()
 
 
@@ -228,19 +268,27 @@ def write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def write_all(out: Path, files: dict[str, str]) -> None:
+    """Each text to ``out / name`` (atomically), naming each file written on stdout."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        write(out / name, text)
+        print(f"wrote {out / name}")
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = cd.parse_args(argv, PROG, __doc__.splitlines()[0], "results/tables", "control.md/.tex/.csv")
+    args = cd.parse_args(argv, PROG, __doc__.splitlines()[0], "results/tables", "control.md/.tex/.csv, control_poi.csv")
     seeds = sorted(set(args.seeds))
     res = cd.load(args.results, seeds)
     code = cd.report(PROG, res, args.strict, sys.stderr)
     if code:
         return code
-    table = compute(res)
-    files = {"control.md": markdown(table, seeds), "control.tex": latex(table, seeds), "control.csv": tidy_csv(table)}
-    args.out.mkdir(parents=True, exist_ok=True)
-    for name, text in files.items():
-        write(args.out / name, text)
-        print(f"wrote {args.out / name}")
+    table, pois = compute(res), compute_poi(res)
+    files = {
+        "control.md": markdown(table, pois, seeds), "control.tex": latex(table, pois, seeds),
+        "control.csv": tidy_csv(table, CSV_COLUMNS), "control_poi.csv": tidy_csv(pois, POI_COLUMNS),
+    }
+    write_all(args.out, files)
     return 0
 
 

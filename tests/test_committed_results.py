@@ -1,6 +1,9 @@
-"""The committed reproduction: results/control holds every run of the control table, the
-committed tables and figures are exactly what the scripts make from those CSVs, and the code still
-makes those CSVs (the first 25 iterations of one run per env, re-run in-process, row for row).
+"""The committed reproduction: results/control holds every run of the control table and
+results/sweeps every run of the held-out sweeps that chose its settings; the committed tables and
+figures are exactly what the scripts make from those CSVs, the README's claims and sweep tables are
+those files' tables, the env configs hold what the sweeps chose, and the code still makes those
+CSVs (the first 25 iterations of one run per env and of two sweep runs, re-run in-process, row for
+row).
 
 COPIER_COMMITTED_RESULTS=<folder> checks another reproduction's results/control instead."""
 
@@ -17,54 +20,94 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS, TABLES, FIGURES = ROOT / "results" / "control", ROOT / "results" / "tables", ROOT / "results" / "figures"
+SWEEPS = ROOT / "results" / "sweeps"
+SEEDS = 10
 
 
-def regenerate(script: str, out: Path) -> None:
+def regenerate(script: str, out: Path, *extra: str, results: Path = RESULTS) -> None:
+    strict = ["--strict"] if script != "sweep_table.py" else []
     p = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / script), "--results", str(RESULTS), "--out", str(out), "--strict"],
-        capture_output=True, text=True, timeout=300,
+        [sys.executable, str(ROOT / "scripts" / script), "--results", str(results), "--out", str(out), *strict, *extra],
+        capture_output=True, text=True, timeout=600,
     )
     assert p.returncode == 0, p.stderr
 
 
 def test_committed_results_cover_every_row_env_and_seed():
     d = pd.read_csv(TABLES / "control.csv")
-    returns = d[~d["row"].str.startswith("final KL")]
-    assert len(returns) == 7 * 3
-    assert (returns["n"] == 5).all() and (returns["n_expected"] == 5).all()
-    for method, n_views in (("copier", 2), ("single", 2), ("union", 2), ("full", 1)):
+    returns = d[d["metric"] != "kl"]
+    assert len(returns) == 3 * 7 * 3  # three metrics
+    assert (returns["n"] == SEEDS).all() and (returns["n_expected"] == SEEDS).all()
+    for method in ("copier", "single", "union", "full"):
         csvs = sorted(RESULTS.glob(f"*/*/{method}/seed_*.csv"))
-        assert len(csvs) == 3 * 5, method
+        assert sorted(int(p.stem.split("_")[1]) for p in csvs) == sorted(list(range(SEEDS)) * 3), method
         assert all(p.with_suffix(".json").exists() and p.with_suffix(".yaml").exists() for p in csvs)
 
 
 def test_committed_tables_regenerate_byte_for_byte(tmp_path):
     regenerate("control_table.py", tmp_path)
-    for name in ("control.md", "control.tex", "control.csv"):
+    regenerate("control_claims.py", tmp_path)
+    regenerate("sweep_table.py", tmp_path, results=SWEEPS)
+    for name in ("control.md", "control.tex", "control.csv", "control_poi.csv", "control_claims.md",
+                 "control_claims.csv", "sweep.md", "sweep.csv"):
         assert (tmp_path / name).read_bytes() == (TABLES / name).read_bytes(), name
 
 
 def test_committed_figures_regenerate_byte_for_byte(tmp_path):
     regenerate("control_figure.py", tmp_path)
-    for name in ("control.png", "control.pdf"):
+    regenerate("control_figure.py", tmp_path, "--metric", "train")
+    for name in ("control.png", "control.pdf", "control_train.png", "control_train.pdf"):
         assert (tmp_path / name).read_bytes() == (FIGURES / name).read_bytes(), name
+
+
+def table_lines(md: str) -> list[str]:
+    return [line for line in md.splitlines() if line.startswith("|")]
+
+
+def test_readme_claims_and_sweep_tables_are_the_generated_ones():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for name in ("control_claims.md", "sweep.md"):
+        lines = table_lines((TABLES / name).read_text(encoding="utf-8"))
+        assert lines and "\n".join(lines) in readme, f"README's copy of {name} differs: run make table-control table-sweep"
+
+
+def test_env_configs_hold_what_the_sweeps_chose():
+    import yaml
+
+    d = pd.read_csv(TABLES / "sweep.csv")
+    chosen = d[d["chosen"]]
+    for env in ("acrobot", "swimmer", "hopper"):
+        cfg = yaml.safe_load((ROOT / "configs" / "env" / f"{env}.yaml").read_text())
+        lam = chosen[(chosen["sweep"] == "lam") & (chosen["env"] == env)]["setting"].unique()
+        assert list(lam) == [f"lam={cfg['lam']}"], env
+    learner = yaml.safe_load((ROOT / "configs" / "env" / "swimmer.yaml").read_text())["learner"]
+    setting = chosen[chosen["sweep"] == "swimmer_learner"]["setting"].unique()
+    assert list(setting) == [f"gamma={learner['gamma']}, {learner['n_steps']} x {learner['n_envs']}"]
 
 
 # ------------------------------------------------------------- the committed runs still reproduce
 
 #: where the committed runs are read from (an override, e.g. a fresh reproduction elsewhere)
 COMMITTED = Path(os.environ.get("COPIER_COMMITTED_RESULTS", str(RESULTS)))
-#: iterations re-run per env: 25 is the first evaluation (eval_every=25 in experiment=control_table),
-#: so training, diagnostics AND evaluation columns of rows 1..25 are compared
-RERUN = {"acrobot": ("first_second", 25), "swimmer": ("odd_even", 25), "hopper": ("odd_even", 25)}
+#: the runs whose first iterations are re-run: 25 is the first evaluation (eval_every=25 in
+#: experiment=control_table and the sweeps), so training, diagnostics AND evaluation columns of
+#: rows 1..25 are compared
+RERUN = {
+    "acrobot": COMMITTED / "acrobot" / "first_second" / "copier" / "seed_0",
+    "swimmer": COMMITTED / "swimmer" / "odd_even" / "copier" / "seed_0",
+    "hopper": COMMITTED / "hopper" / "odd_even" / "copier" / "seed_0",
+    "sweep-swimmer": SWEEPS / "swimmer" / "gamma0.99_1000x2" / "swimmer" / "odd_even" / "single" / "seed_100",
+    "sweep-lam": SWEEPS / "lam" / "lam0.03" / "acrobot" / "first_second" / "copier" / "seed_101",
+}
+N_RERUN = 25
 
 
 class _Stop(Exception):
     """Raised in place of the checkpoint at the last re-run iteration: rows 1..N are on disk then."""
 
 
-@pytest.mark.parametrize("env", sorted(RERUN))
-def test_committed_run_reproduces_its_first_iterations(env, tmp_path, monkeypatch):
+@pytest.mark.parametrize("name", sorted(RERUN))
+def test_committed_run_reproduces_its_first_iterations(name, tmp_path, monkeypatch):
     from omegaconf import OmegaConf
 
     from copier_run import checkpoint, runner
@@ -72,8 +115,7 @@ def test_committed_run_reproduces_its_first_iterations(env, tmp_path, monkeypatc
     from copier_run.plan import make_plan
     from copier_run.records import read_rows
 
-    views, n = RERUN[env]
-    stem = COMMITTED / env / views / "copier" / "seed_0"
+    stem, n = RERUN[name], N_RERUN
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
     cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
     assert cfg.eval_every == 25 and n % cfg.eval_every == 0

@@ -37,14 +37,17 @@ VIEWS = {"copier": ["A", "B"], "single": ["A", "B"], "union": ["A", "B"], "full"
 ITERATIONS = {"copier": 4, "single": 8, "union": 8, "full": 8}
 BATCH = 100
 EVAL_EVERY = 3  # and the last iteration, always
-CSV_COLUMNS = ["row", "env", "mean", "std", "n", "n_expected", "iqm", "ci_low", "ci_high"]
+CSV_COLUMNS = ["metric", "row", "env", "mean", "std", "n", "n_expected", "iqm", "ci_low", "ci_high"]
+METRICS = ["greedy", "stochastic", "train"]
+#: the sampled-action and training-episode returns sit this far below the greedy one
+OFFSET = {"greedy": 0.0, "stochastic": 5.0, "train": 1.0}
 KL_ROW = "final KL (CoPiEr)"
 
 BASE = {"acrobot": -150.0, "swimmer": 100.0, "hopper": 200.0}
-METHOD_OFF = {"copier": 40.0, "single": 10.0, "union": -20.0, "full": 60.0}
+METHOD_OFF = {"copier": 40.0, "single": 35.0, "union": -20.0, "full": 60.0}
 VIEW_OFF = {"A": 5.0, "B": -7.5, "full": 0.0}
 SPREAD = [3.0, -1.5, 7.25, -4.0, 12.5]  # skewed, so the IQM differs from the mean
-KL_SCALE = {"acrobot": 0.01, "swimmer": 0.2, "hopper": 2.0}
+KL_SCALE = {"acrobot": 0.01, "swimmer": 0.2, "hopper": 1 / 3}
 #: one cell given by hand: Acrobot, A (CoPiEr)
 HAND = [-80.0, -90.0, -85.0, -95.0, -82.0]
 
@@ -75,7 +78,12 @@ def write_run(root: Path, env: str, method: str, seed: int) -> Path:
             total = (2 if method in ("copier", "single") else 1) * BATCH * it
             rows.append({
                 "iteration": it, "view": v, "timesteps": BATCH * it, "total_timesteps": total,
-                "return_mean": ret, "return_std": 1.0 if evaluated else float("nan"), "train_return_mean": ret - 1.0,
+                "return_mean": ret, "return_std": 1.0 if evaluated else float("nan"),
+                "stoch_return_mean": ret - OFFSET["stochastic"], "stoch_return_std": 2.0 if evaluated else float("nan"),
+                # training episodes end in every iteration but the second-to-last (NaN there)
+                # (full: in none of the last iteration, so its last finite value, iteration n - 1's, counts)
+                "train_return_mean": float("nan") if it == n - (0 if method == "full" else 1)
+                else (final if it == n else final - 20.0 * (n - it)) - OFFSET["train"],
                 "kl": kl, "aux_loss": kl / 2 if method == "copier" else float("nan"),
                 "lam": 0.01 if method == "copier" else 0.0, "teacher": "", "entropy": 0.5,
                 "agreement": 0.75, "theorem2_bound": float("nan"), "wall_time_s": 0.5 * it,
@@ -117,6 +125,7 @@ def one_cell(tmp_path) -> Path:
 def load_script(name: str):
     spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     return mod
 
@@ -139,14 +148,16 @@ def read_csv(out: Path) -> pd.DataFrame:
     return pd.read_csv(out / "control.csv")
 
 
-def cell(d: pd.DataFrame, row: str, env: str) -> pd.Series:
-    r = d[(d["row"] == row) & (d["env"] == env)]
+def cell(d: pd.DataFrame, row: str, env: str, metric: str = "greedy") -> pd.Series:
+    if row == KL_ROW:
+        metric = "kl"
+    r = d[(d["metric"] == metric) & (d["row"] == row) & (d["env"] == env)]
     assert len(r) == 1, (row, env)
     return r.iloc[0]
 
 
 def md_row(md: str, label: str, table_index: int = 0) -> list[str]:
-    """The cells of the row ``label`` in the first (0) or second (1) markdown table."""
+    """The cells of the row ``label`` in markdown table ``table_index`` (per metric: mean ± std, IQM)."""
     hits = [line for line in md.splitlines() if line.startswith(f"| {label} |")]
     return [c.strip() for c in hits[table_index].strip("|").split("|")][1:]
 
@@ -185,16 +196,25 @@ def test_cells_mean_std_n(table, complete, tmp_path, capsys):
             assert c["mean"] == pytest.approx(statistics.mean(x), abs=1e-6)
             assert c["std"] == pytest.approx(statistics.stdev(x), abs=1e-6)  # sample std, ddof=1
             assert c["n"] == 5
-    # the table's layout is the paper's
-    first = md.split("## ")[0]
-    labels = [line.split("|")[1].strip() for line in first.splitlines() if line.startswith("| ") and "---" not in line]
-    assert labels == ["", *[r[0] for r in ROWS]]
+    # the table's layout is the paper's, once per metric
+    for metric in METRICS:
+        block = md.split(f"## Metric `{metric}`")[1].split("IQM [95% CI]:")[0]
+        labels = [line.split("|")[1].strip() for line in block.splitlines() if line.startswith("| ") and "---" not in line]
+        assert labels == ["", *[r[0] for r in ROWS]]
+    # the other metrics: the stochastic return sits 5 below the greedy one; the training-episode
+    # return 1 below, except A + B, whose last iteration completed no episode: iteration n - 1's counts
+    for label, method, view in ROWS:
+        for env in ENVS:
+            greedy = statistics.mean(final_return(env, method, view, s) for s in SEEDS)
+            assert cell(d, label, env, "stochastic")["mean"] == pytest.approx(greedy - 5.0, abs=1e-6)
+            train = greedy - 1.0 - (20.0 if method == "full" else 0.0)
+            assert cell(d, label, env, "train")["mean"] == pytest.approx(train, abs=1e-6)
     assert "| | Acrobot | Swimmer | Hopper |" in md
     swimmer_b_pg = [final_return("swimmer", "single", "B", s) for s in SEEDS]
     assert md_row(md, "B (PG)")[1] == f"{statistics.mean(swimmer_b_pg):.2f} ± {statistics.stdev(swimmer_b_pg):.2f}"
     tex = (out / "control.tex").read_text(encoding="utf-8")
     assert "A (CoPiEr) & $-86.40 \\pm 6.11$ &" in tex
-    assert tex.count("\\begin{tabular}") == 2
+    assert tex.count("\\begin{tabular}") == 7  # 2 per metric, and the KL
 
 
 def test_iqm_and_bootstrap_ci(table, complete, tmp_path):
@@ -231,9 +251,10 @@ def test_final_kl_row(table, complete, tmp_path):
         assert cell(d, KL_ROW, env)["mean"] == pytest.approx(statistics.mean(per_seed), abs=1e-6)
         assert cell(d, KL_ROW, env)["n"] == 5
     # (1 + 3) / 2 * scale * mean(seed + 1) = 2 * scale * 3
+    # (1 + 3) / 2 * scale * mean(seed + 1) = 2 * scale * 3: 0.06, 1.2, 2
     md = (out / "control.md").read_text(encoding="utf-8")
-    assert md_row(md, KL_ROW, 0) == ["0.06", "1.2", "12"]
-    assert "final KL (CoPiEr) & $0.06$ & $1.2$ & $12$" in (out / "control.tex").read_text(encoding="utf-8")
+    assert md_row(md, "mean") == ["0.06", "1.2", "2"]
+    assert "final KL (CoPiEr) & $0.06$ & $1.2$ & $2$" in (out / "control.tex").read_text(encoding="utf-8")
 
 
 def test_csv_reads_back_tidy(table, complete, tmp_path):
@@ -241,15 +262,15 @@ def test_csv_reads_back_tidy(table, complete, tmp_path):
     assert run_table(table, complete, out) == 0
     d = read_csv(out)
     assert list(d.columns) == CSV_COLUMNS
-    expected = [(label, env) for label, _, _ in ROWS for env in ENVS] + [(KL_ROW, env) for env in ENVS]
-    assert list(zip(d["row"], d["env"])) == expected
+    expected = [(m, label, env) for m in METRICS for label, _, _ in ROWS for env in ENVS] + [("kl", KL_ROW, env) for env in ENVS]
+    assert list(zip(d["metric"], d["row"], d["env"])) == expected
     for c in ["mean", "std", "iqm", "ci_low", "ci_high"]:
         assert d[c].dtype == float and d[c].notna().all()
     assert d["n"].dtype.kind == "i" and (d["n_expected"] == 5).all()
     # fixed float format
     lines = (out / "control.csv").read_text().splitlines()
     assert lines[0] == ",".join(CSV_COLUMNS)
-    assert lines[1].startswith("A (CoPiEr),acrobot,-86.400000,")
+    assert lines[1].startswith("greedy,A (CoPiEr),acrobot,-86.400000,")
 
 
 def test_missing_seeds_are_reported_in_the_cell(table, results, tmp_path, capsys):
@@ -390,7 +411,7 @@ def test_bad_file_does_not_touch_existing_outputs(table, one_cell, tmp_path):
 def test_rerun_is_byte_identical(table, complete, tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     assert run_table(table, complete, a) == 0
-    first = {n: (a / n).read_bytes() for n in ("control.md", "control.tex", "control.csv")}
+    first = {n: (a / n).read_bytes() for n in ("control.md", "control.tex", "control.csv", "control_poi.csv")}
     assert run_table(table, complete, a) == 0  # again, into the same folder
     # and as the documented CLI, from another working directory (the sys.path trick)
     cmd = [sys.executable, str(SCRIPTS / "control_table.py"), "--results", str(complete), "--out", str(b), "--seeds", *map(str, SEEDS)]
@@ -399,7 +420,7 @@ def test_rerun_is_byte_identical(table, complete, tmp_path):
     for n, data in first.items():
         assert (a / n).read_bytes() == data
         assert (b / n).read_bytes() == data
-    assert sorted(x.name for x in b.iterdir()) == ["control.csv", "control.md", "control.tex"]  # no temp files left
+    assert sorted(x.name for x in b.iterdir()) == ["control.csv", "control.md", "control.tex", "control_poi.csv"]  # no temp files left
 
 
 # ---------------------------------------------------------------------------------------- figure
@@ -423,7 +444,7 @@ def test_figure_lines_and_x_axis(figure, complete):
                 per_it = 2 * BATCH if method == "copier" else BATCH
                 assert list(x) == [per_it * it for it in evaluated]
                 finals = [final_return(env, method, view, s) for s in SEEDS]
-                assert y[-1] == pytest.approx(statistics.mean(finals))
+                assert y[-1] == pytest.approx(iqm5(finals))  # the line is the IQM
             assert len(ax.collections) == 7  # one shaded band per line
         legend = fig.legends[0]
         assert [t.get_text() for t in legend.get_texts()] == [r[0] for r in ROWS]
@@ -431,15 +452,29 @@ def test_figure_lines_and_x_axis(figure, complete):
         figure.plt.close(fig)
 
 
-def test_figure_band_is_one_sample_std(figure, complete):
+def test_figure_line_is_the_iqm_with_a_bootstrap_band_or_the_mean_with_one_std(figure, complete):
     res = figure.cd.load(complete, SEEDS)
     c = figure.curve(res.cells[("hopper", "union")], "B")
     finals = [final_return("hopper", "union", "B", s) for s in SEEDS]
     assert list(c["x"]) == [300, 600, 800]  # the evaluated iterations 3, 6 and the last, 8
+    assert c["iqm"].iloc[-1] == pytest.approx(iqm5(finals))
+    exact = exact_bootstrap_iqms(finals)  # the band: the 95% interval, as for the table's cells
+    assert np.quantile(exact, 0.015) - 1e-9 <= c["ci_low"].iloc[-1] <= np.quantile(exact, 0.035) + 1e-9
+    assert np.quantile(exact, 0.965) - 1e-9 <= c["ci_high"].iloc[-1] <= np.quantile(exact, 0.985) + 1e-9
     assert c["mean"].iloc[-1] == pytest.approx(statistics.mean(finals))
     assert c["std"].iloc[-1] == pytest.approx(statistics.stdev(finals))
     assert c["mean"].iloc[0] == pytest.approx(statistics.mean(finals) - 20.0 * 5)
     assert list(c["n"]) == [5, 5, 5]
+    # the drawn lines: IQM by default, the paper's mean with --band std; the training metric
+    for band, metric, want in (("iqm", "greedy", iqm5(finals)), ("std", "greedy", statistics.mean(finals)),
+                               ("iqm", "train", iqm5(finals) - 1.0)):
+        fig = figure.figure(res, metric, band)
+        try:
+            line = {ln.get_label(): ln for ln in fig.axes[2].get_lines()}["B (All)"]
+            assert line.get_data()[1][-1] == pytest.approx(want), (band, metric)
+            assert "n = 5 seeds" in fig._suptitle.get_text()
+        finally:
+            figure.plt.close(fig)
 
 
 def test_figure_writes_png_and_pdf_identically(figure, complete, tmp_path):
@@ -459,7 +494,7 @@ def test_figure_writes_png_and_pdf_identically(figure, complete, tmp_path):
 
 def test_figure_missing_cell_and_strict(figure, one_cell, tmp_path, capsys):
     out = tmp_path / "fig"
-    assert figure.main(["--results", str(one_cell), "--out", str(out)]) == 0
+    assert figure.main(["--results", str(one_cell), "--out", str(out), "--seeds", *map(str, SEEDS)]) == 0
     err = capsys.readouterr().err
     assert "missing: acrobot/first_second/union" in err and "missing: swimmer/odd_even/union" not in err
     assert (out / "control.png").exists() and (out / "control.pdf").exists()
@@ -470,5 +505,104 @@ def test_figure_missing_cell_and_strict(figure, one_cell, tmp_path, capsys):
         assert "no runs: A (CoPiEr)" in fig.axes[1].get_title()
     finally:
         figure.plt.close(fig)
-    assert figure.main(["--results", str(one_cell), "--out", str(tmp_path / "strict"), "--strict"]) == 2
+    assert figure.main(["--results", str(one_cell), "--out", str(tmp_path / "strict"), "--seeds", *map(str, SEEDS), "--strict"]) == 2
     assert not (tmp_path / "strict").exists()
+
+
+# ------------------------------------------------------------------- probability of improvement
+
+
+def poi_by_hand(x, y) -> float:
+    """P(X > Y) with ties 1/2, counted over every pair."""
+    return sum(1.0 if a > b else 0.5 if a == b else 0.0 for a in x for b in y) / (len(x) * len(y))
+
+
+def exact_bootstrap_pois(x, y) -> np.ndarray:
+    """P(X* > Y*) for every pair of the 5^5 resamples of x and of y (3125^2, brute force): a
+    resample is a vector of multiplicities, so P = c_x M c_y / 25 with M the pairwise win matrix."""
+    idx = np.array(np.meshgrid(*[range(5)] * 5, indexing="ij")).reshape(5, -1).T
+    counts = np.stack([np.bincount(r, minlength=5) for r in idx]).astype(float)
+    m = np.array([[1.0 if a > b else 0.5 if a == b else 0.0 for b in y] for a in x])
+    return np.sort((counts @ m @ counts.T).ravel() / 25.0)
+
+
+def test_probability_of_improvement_and_its_interval(table, complete, tmp_path):
+    out = tmp_path / "tables"
+    assert run_table(table, complete, out) == 0
+    d = pd.read_csv(out / "control_poi.csv")
+    assert list(d.columns) == ["metric", "env", "view", "poi", "ci_low", "ci_high", "n_copier", "n_pg"]
+    assert len(d) == len(METRICS) * 3 * 2
+    # Acrobot A by hand: CoPiEr's -80 -90 -85 -95 -82 against PG's -110 + 1.5 x spread =
+    # -105.5 -112.25 -99.125 -116 -91.25: only -95 < -91.25 loses, so P = 24 / 25
+    r = d[(d["metric"] == "greedy") & (d["env"] == "acrobot") & (d["view"] == "A")].iloc[0]
+    assert r["poi"] == pytest.approx(0.96, abs=1e-9) and r["ci_high"] == 1.0
+    acrobot_a_low = r["ci_low"]
+    checked = 0
+    for env in ENVS:
+        for view in ("A", "B"):
+            x = [final_return(env, "copier", view, s) for s in SEEDS]
+            y = [final_return(env, "single", view, s) for s in SEEDS]
+            r = d[(d["metric"] == "greedy") & (d["env"] == env) & (d["view"] == view)].iloc[0]
+            assert r["poi"] == pytest.approx(poi_by_hand(x, y), abs=1e-6)
+            assert r["n_copier"] == 5 and r["n_pg"] == 5
+            if 0 < r["poi"] < 1:
+                exact = exact_bootstrap_pois(x, y)
+                assert np.quantile(exact, 0.015) - 1e-9 <= r["ci_low"] <= np.quantile(exact, 0.035) + 1e-9, (env, view)
+                assert np.quantile(exact, 0.965) - 1e-9 <= r["ci_high"] <= np.quantile(exact, 0.985) + 1e-9, (env, view)
+                checked += 1
+    assert checked >= 2  # the synthetic data has cells that are not a sweep
+    md = (out / "control.md").read_text(encoding="utf-8")
+    assert md_row(md, "view A")[0] == f"0.96 [{acrobot_a_low:.2f}, 1.00]"
+
+
+# ---------------------------------------------------------------------------------------- claims
+
+
+@pytest.fixture(scope="module")
+def claims():
+    return load_script("control_claims")
+
+
+@pytest.mark.parametrize("kind, lo, hi, ref, want", [
+    ("better", 0.55, 0.9, None, "confirmed"), ("better", 0.3, 0.7, None, "inconclusive"), ("better", 0.1, 0.45, None, "refuted"),
+    ("worse", 0.1, 0.45, None, "confirmed"), ("worse", 0.55, 0.9, None, "refuted"), ("worse", 0.4, 0.6, None, "inconclusive"),
+    ("comparable", 0.35, 0.65, None, "confirmed"), ("comparable", 0.2, 0.65, None, "inconclusive"),
+    ("comparable", 0.52, 0.6, None, "confirmed"), ("comparable", 0.52, 0.7, None, "refuted"), ("about", 1.1, 3.9, (1.0, 4.0), "confirmed"),
+    ("about", 0.5, 1.5, (1.0, 4.0), "inconclusive"), ("about", 4.5, 9.0, (1.0, 4.0), "refuted"),
+    ("better", float("nan"), float("nan"), None, "inconclusive"),
+])
+def test_claim_verdict_rules(claims, kind, lo, hi, ref, want):
+    assert claims.verdict(kind, lo, hi, *([ref] if ref else [])) == want
+
+
+def test_claims_table(claims, complete, tmp_path):
+    out = tmp_path / "tables"
+    assert claims.main(["--results", str(complete), "--out", str(out), "--seeds", *map(str, SEEDS)]) == 0
+    d = pd.read_csv(out / "control_claims.csv")
+    assert list(d.columns) == ["claim", "metric", "statistic", "value", "ci_low", "ci_high", "verdict"]
+    assert len(d) == 10 * 2 + 3  # ten return claims on two metrics, three KL claims
+    row = d[(d["claim"] == "Acrobot, view A: CoPiEr better than PG") & (d["metric"] == "greedy")].iloc[0]
+    assert row["value"] == pytest.approx(0.96, abs=1e-9)  # by hand, see above
+    hand = [final_return("acrobot", "single", "A", s) for s in SEEDS]
+    assert np.quantile(exact_bootstrap_pois(HAND, hand), 0.035) > 0.5  # the interval is above 1/2
+    assert row["verdict"] == "confirmed"
+    # Hopper KL: (2/3) (seed + 1), mean 2 exactly; its interval inside [1, 4] by the exact bootstrap
+    kl = d[d["claim"] == "Hopper: final KL about 2"].iloc[0]
+    assert kl["value"] == pytest.approx(2.0, abs=1e-6)
+    per_seed = [2 / 3 * (s + 1) for s in SEEDS]
+    idx = np.array(np.meshgrid(*[range(5)] * 5, indexing="ij")).reshape(5, -1).T
+    means = np.sort(np.asarray(per_seed)[idx].mean(axis=1))
+    assert 1.0 < np.quantile(means, 0.015) and np.quantile(means, 0.985) < 4.0
+    assert kl["verdict"] == "confirmed"
+    # Acrobot KL: 0.06 against the paper's 0.008: every resample mean is above 2 x 0.008
+    assert d[d["claim"] == "Acrobot: final KL about 0.008"].iloc[0]["verdict"] == "refuted"
+    # A + B on Swimmer: the smallest P(A + B > R) over the six other rows, by hand
+    others = [r for r in ROWS if r[0] != "A + B"]
+    full = [final_return("swimmer", "full", "full", s) for s in SEEDS]
+    ps = {label: poi_by_hand(full, [final_return("swimmer", m, v, s) for s in SEEDS]) for label, m, v in others}
+    best = d[(d["claim"] == "Swimmer: A + B the best policy") & (d["metric"] == "greedy")].iloc[0]
+    worst = min(ps, key=ps.get)
+    assert best["statistic"] == f"min P(A + B > R): R = {worst}"
+    assert best["value"] == pytest.approx(ps[worst], abs=1e-6)
+    md = (out / "control_claims.md").read_text(encoding="utf-8")
+    assert md.count("\n| ") == 1 + 13  # the header and one row per claim

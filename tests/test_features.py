@@ -38,7 +38,7 @@ CARTPOLE = ["env=gym", "env.id=CartPole-v1", "views=full", "total_timesteps=4096
 CP_ITERS = 40960 // 2 // 2048
 CP_BATCH = 2048  # learner.n_steps x learner.n_envs = 256 x 8: the states each bound is computed on
 
-#: Swimmer's env.learner: n_steps 1024 x n_envs 2 = 2048 per view; 8192 -> 2 iterations per view
+#: Swimmer's env.learner: n_steps 256 x n_envs 8 = 2048 per view; 8192 -> 2 iterations per view
 SWIMMER = ["env=swimmer", "total_timesteps=8192", "eval_episodes=1", "eval_every=100", "quiet=true"]
 
 
@@ -146,7 +146,7 @@ def test_evaluation_leaves_training_alone(runs):
     assert without_wall(often) == without_wall(rare)
     # policy_bits only enters the bound: with it dropped, the 1-bit run's rows are the same
     cols = ("theorem2_bound",)
-    assert drop(cp_rows(runs["cp"]), cols) == drop(often, cols)
+    assert drop(cp_rows(runs["cp"]), cols) == drop(cp_rows(runs["stoch"]), cols)
 
 
 def bound_by_brute_force(agreement: float, bound: float, n: int, k: int, bits: float, sigma: float) -> list:
@@ -217,8 +217,8 @@ def test_metadata_fields(runs):
     assert meta["train_timesteps"] == 40960  # 2 views x 10 iterations x 2048 steps
     assert meta["steps_per_s"] == pytest.approx(meta["train_timesteps"] / meta["wall_time_s"], rel=1e-3)
     # CartPole pays reward 1 per step, so an evaluation takes exactly sum(returns) steps:
-    # eval_episodes x return_mean summed over the evaluated rows
-    evaluated = [float(r["return_mean"]) for r in rows if not nan(r["return_mean"])]
+    # eval_episodes x (greedy + sampled-action return_mean) summed over the evaluated rows
+    evaluated = [float(r["return_mean"]) + float(r["stoch_return_mean"]) for r in rows if not nan(r["return_mean"])]
     assert meta["eval_timesteps"] > 0
     assert meta["eval_timesteps"] == round(2 * sum(evaluated))
     assert meta["git_commit"] == git_head()
@@ -231,15 +231,16 @@ def test_swimmer_run(runs):
     stem = r.res / "swimmer" / "odd_even" / "copier" / "seed_0"  # Swimmer's paper split
     rows = read_rows(stem.with_suffix(".csv"))
     assert_complete(rows, ["A", "B"], 2)
-    assert [int(row["timesteps"]) for row in rows] == [2048, 2048, 4096, 4096]  # 1024 x 2 per iteration
+    assert [int(row["timesteps"]) for row in rows] == [2048, 2048, 4096, 4096]  # 256 x 8 per iteration
     cfg = yaml.safe_load(stem.with_suffix(".yaml").read_text())
     assert cfg["env"]["learner"]["gamma"] == 0.9999
-    assert (cfg["learner"]["gamma"], cfg["learner"]["n_steps"], cfg["learner"]["n_envs"]) == (0.9999, 1024, 2)
+    assert (cfg["learner"]["gamma"], cfg["learner"]["n_steps"], cfg["learner"]["n_envs"]) == (0.9999, 256, 8)
     last = [row for row in rows if int(row["iteration"]) == 2]
     assert all(math.isfinite(float(row["return_mean"])) for row in last)
     assert all(math.isfinite(float(row["kl"])) and float(row["kl"]) >= 0 for row in rows)
-    # Swimmer never terminates: each evaluation episode is the 1000-step limit (2 views x 1)
-    assert json.loads(stem.with_suffix(".json").read_text())["eval_timesteps"] == 2 * 1000
+    # Swimmer never terminates: each evaluation episode is the 1000-step limit (2 views x 1 episode,
+    # greedy and sampled)
+    assert json.loads(stem.with_suffix(".json").read_text())["eval_timesteps"] == 2 * 2 * 1000
 
 
 # ----------------------------------------------------------------------------------- summarize.py

@@ -217,8 +217,9 @@ def test_damaged_complete_run_is_never_reported_complete(reference, tmp_path):
 
 
 def test_command_line_wins_over_the_env_preset_and_the_yaml_records_it(tmp_path):
-    # configs/env/swimmer.yaml sets env.learner gamma 0.9999, n_steps 1024, n_envs 2
-    sw = ["env=swimmer", "total_timesteps=1024", "eval_episodes=1", "quiet=true"]
+    # configs/env/swimmer.yaml sets env.learner gamma 0.9999 (over the pg group's 0.99); the
+    # env's rollout shape is set here too, 1024 x 2 over the group's 256 x 8
+    sw = ["env=swimmer", "total_timesteps=1024", "eval_episodes=1", "quiet=true", "env.learner.n_steps=1024", "env.learner.n_envs=2"]
     runs = run_many({
         "cli": (tmp_path / "cli", [*sw, "learner.gamma=0.95", "learner.n_steps=64", "learner.n_envs=4"]),
         "preset": (tmp_path / "preset", [*sw, "total_timesteps=4096"]),

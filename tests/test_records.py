@@ -21,7 +21,8 @@ from copier_run.records import (
 def row(it, view="A", **kw):
     r = {
         "iteration": it, "view": view, "timesteps": 100 * it, "total_timesteps": 200 * it,
-        "return_mean": float("nan"), "return_std": float("nan"), "train_return_mean": -80.5 + it,
+        "return_mean": float("nan"), "return_std": float("nan"), "stoch_return_mean": float("nan"),
+        "stoch_return_std": float("nan"), "train_return_mean": -80.5 + it,
         "kl": 0.125, "aux_loss": 1.5e-3, "lam": 0.1, "teacher": "", "entropy": 0.69,
         "agreement": 0.75, "theorem2_bound": float("nan"), "wall_time_s": 1.25 * it,
     }
@@ -125,7 +126,7 @@ def test_pandas_reads_the_csv_with_the_right_dtypes(tmp_path):
     assert list(df.columns) == COLUMNS
     for c in ("iteration", "timesteps", "total_timesteps"):
         assert df[c].dtype == np.int64, c
-    for c in ("return_mean", "return_std", "train_return_mean", "kl", "aux_loss", "lam", "entropy",
+    for c in ("return_mean", "return_std", "stoch_return_mean", "stoch_return_std", "train_return_mean", "kl", "aux_loss", "lam", "entropy",
               "agreement", "theorem2_bound", "wall_time_s"):
         assert df[c].dtype == np.float64, c
     assert df["view"].tolist() == ["A", "B", "A", "B"]
@@ -199,7 +200,7 @@ def test_check_csv_whole_file(tmp_path):
         # iteration 2 missing entirely
         (rows_for([1, 3]), "", 1, "out of order"),
         # a line cut short in the middle of the file
-        (rows_for([1]), "2,A,200\n2,B," + ",".join(["1"] * 13) + "\n", 1, "3 of 15 columns"),
+        (rows_for([1]), "2,A,200\n2,B," + ",".join(["1"] * 15) + "\n", 1, "3 of 17 columns"),
         # a number column holding text
         (rows_for([1]) + [row(2, "A", kl="oops"), row(2, "B")], "", 1, "not a number"),
     ],

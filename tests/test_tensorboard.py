@@ -38,6 +38,8 @@ def test_tensorboard_events_mirror_the_csv_and_sb3_scalars(tmp_path):
         assert len(want) == ITERS  # eval_every=1: every iteration is evaluated
         assert [s for s, _ in got["copier/return_mean"]] == [s for s, _ in want]
         assert [v for _, v in got["copier/return_mean"]] == pytest.approx([v for _, v in want], rel=1e-6)
+        stoch = [float(r["stoch_return_mean"]) for r in mine]
+        assert [v for _, v in got["copier/stoch_return_mean"]] == pytest.approx(stoch, rel=1e-6)
         kl = got["copier/kl"]
         assert [s for s, _ in kl] == [int(r["timesteps"]) for r in mine]  # one event per iteration
         assert [v for _, v in kl] == pytest.approx([float(r["kl"]) for r in mine], rel=1e-5)

@@ -6,12 +6,12 @@ defaults:
 id: Swimmer-v5
 default_views: odd_even
 lam: 0.01
-# Swimmer rewards forward progress over the whole 1000-step episode. rl-baselines3-zoo trains it
-# with gamma = 0.9999; rollouts of 1024 steps in 2 envs (the same 2048-step batch) hold one whole
-# episode per env, as garage samples whole paths. Full state, 512k steps, final evaluation return
-# (one seed): gamma 0.99 with 256 x 8 rollouts -20.3; 0.9999 with 256 x 8 346.7; 0.99 with
-# 1024 x 2 305.4; 0.995 with 1024 x 2 241.6 (the paper reports ~100-109). See README, "Learners".
+# Swimmer rewards forward progress over the whole 1000-step episode; rl-baselines3-zoo trains it
+# with gamma = 0.9999. The discount and the rollout shape were chosen by the held-out sweep
+# experiment=sweep_swimmer (single-view PG, seeds 100-102; results/tables/sweep.md): gamma 0.9999
+# with 256 x 8 rollouts scored 208.0, with 1000 x 2 (one whole episode per env per rollout) 196.8,
+# gamma 0.99 23.2 and 27.3. With 256 x 8 an episode spans about four rollouts. Every method uses it.
 learner:
   gamma: 0.9999
-  n_steps: 1024
-  n_envs: 2
+  n_steps: 256
+  n_envs: 8
