@@ -60,15 +60,25 @@ def test_committed_figures_regenerate_byte_for_byte(tmp_path):
         assert (tmp_path / name).read_bytes() == (FIGURES / name).read_bytes(), name
 
 
-def table_lines(md: str) -> list[str]:
-    return [line for line in md.splitlines() if line.startswith("|")]
+def tables(md: str) -> list[str]:
+    """Each markdown table of ``md`` (a run of lines starting with "|"), as one string."""
+    out, cur = [], []
+    for line in md.splitlines() + [""]:
+        if line.startswith("|"):
+            cur.append(line)
+        elif cur:
+            out.append("\n".join(cur))
+            cur = []
+    return out
 
 
 def test_readme_claims_and_sweep_tables_are_the_generated_ones():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    for name in ("control_claims.md", "sweep.md"):
-        lines = table_lines((TABLES / name).read_text(encoding="utf-8"))
-        assert lines and "\n".join(lines) in readme, f"README's copy of {name} differs: run make table-control table-sweep"
+    for name, n in (("control_claims.md", 1), ("sweep.md", 2)):
+        found = tables((TABLES / name).read_text(encoding="utf-8"))
+        assert len(found) == n, name
+        for t in found:
+            assert t in readme, f"README's copy of a table of {name} differs: run make table-control table-sweep"
 
 
 def test_env_configs_hold_what_the_sweeps_chose():

@@ -5,4 +5,4 @@ defaults:
 
 id: Acrobot-v1
 default_views: first_second
-lam: 0.1
+lam: 0.003

@@ -5,7 +5,7 @@ defaults:
 
 id: Swimmer-v5
 default_views: odd_even
-lam: 0.01
+lam: 0.003
 # Swimmer rewards forward progress over the whole 1000-step episode; rl-baselines3-zoo trains it
 # with gamma = 0.9999. The discount and the rollout shape were chosen by the held-out sweep
 # experiment=sweep_swimmer (single-view PG, seeds 100-102; results/tables/sweep.md): gamma 0.9999
