@@ -76,8 +76,14 @@ def config_dict(cfg) -> dict:
     return OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
 
 
+#: keys only CoPiEr reads: a baseline (single, union, full) run is the same run whatever they say,
+#: so a rerun after env.lam changed (or with another exchange) finds it complete, not "different"
+COPIER_ONLY_KEYS = ("lam", "lam_schedule", "lam_final", "exchange")
+
+
 def comparable(d: dict) -> dict:
-    return {k: v for k, v in d.items() if k not in RUNTIME_KEYS}
+    skip = RUNTIME_KEYS + (COPIER_ONLY_KEYS if d.get("method") != "copier" else ())
+    return {k: v for k, v in d.items() if k not in skip}
 
 
 def build_agents(plan: Plan) -> list[Agent]:

@@ -371,6 +371,19 @@ def test_rerun_with_different_config_is_refused(base_run, tmp_path, override, ke
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"], "something was written to cwd"
 
 
+def test_a_baseline_is_the_same_run_whatever_lam_and_the_exchange_say(tmp_path):
+    # single-view PG never reads lam or the exchange: a rerun with others finds the run complete
+    first = ok(run_cli(tmp_path / "a", *TINY, "method=single", "lam=0.1"))
+    stem = run_base(first.res, "acrobot", "single")
+    before = snapshot(first.res)
+    again = run_cli(tmp_path / "a", *TINY, "method=single", "lam=0.003", "exchange=trajectory", "quiet=false", res=first.res)
+    assert again.returncode == 0, again.describe()
+    assert "complete" in again.stdout and "skipping" in again.stdout, again.describe()
+    assert snapshot(first.res) == before
+    assert yaml.safe_load(stem.with_suffix(".yaml").read_text())["lam"] == 0.1  # the record is untouched
+    # while for CoPiEr the same change is another run (test_rerun_with_different_config_is_refused)
+
+
 # ------------------------------------------------------------------ 2. complete run, overwrite
 
 
