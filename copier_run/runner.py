@@ -83,7 +83,10 @@ COPIER_ONLY_KEYS = ("lam", "lam_schedule", "lam_final", "exchange")
 
 def comparable(d: dict) -> dict:
     skip = RUNTIME_KEYS + (COPIER_ONLY_KEYS if d.get("method") != "copier" else ())
-    return {k: v for k, v in d.items() if k not in skip}
+    out = {k: v for k, v in d.items() if k not in skip}
+    if isinstance(out.get("env"), dict):  # env.lam is only the default of lam, compared resolved
+        out["env"] = {k: v for k, v in out["env"].items() if k != "lam"}
+    return out
 
 
 def build_agents(plan: Plan) -> list[Agent]:

@@ -384,6 +384,18 @@ def test_a_baseline_is_the_same_run_whatever_lam_and_the_exchange_say(tmp_path):
     # while for CoPiEr the same change is another run (test_rerun_with_different_config_is_refused)
 
 
+def test_env_lam_counts_only_through_the_lam_it_resolves_to(base_run, tmp_path):
+    # base_run took lam from env.lam; the same lam given explicitly with another env.lam (the
+    # default it no longer uses) is the same run: complete, skipped
+    res = copy_base(base_run, tmp_path)
+    before = snapshot(res)
+    saved = yaml.safe_load(run_base(res, "acrobot", "copier").with_suffix(".yaml").read_text())
+    assert saved["lam"] == saved["env"]["lam"] != 0.5
+    r = run_cli(tmp_path, *TINY, f"lam={saved['lam']}", "env.lam=0.5", "quiet=false", res=res)
+    assert r.returncode == 0 and "skipping" in r.stdout, r.describe()
+    assert snapshot(res) == before
+
+
 # ------------------------------------------------------------------ 2. complete run, overwrite
 
 
