@@ -44,12 +44,12 @@ fig-control: install
 
 # The held-out sweeps (seeds 100-102) that chose Swimmer's learner and each env's lam, then their
 # table (results/tables/sweep.{md,csv}). Swimmer's lam runs use the learner configs/env/swimmer.yaml
-# holds, which the first two commands chose.
+# holds, which the first two commands chose; its single-view reference is the chosen one of those.
 sweep-control: install
 	$(VENV)/bin/copier-run experiment=sweep_swimmer env.learner.n_steps=256 env.learner.n_envs=8
 	$(VENV)/bin/copier-run experiment=sweep_swimmer env.learner.n_steps=1000 env.learner.n_envs=2
 	$(VENV)/bin/copier-run experiment=sweep_lam
-	$(VENV)/bin/copier-run experiment=sweep_lam method=single 'lam=$${env.lam}' results_dir=results/sweeps/lam/single
+	$(VENV)/bin/copier-run experiment=sweep_lam env=acrobot,hopper method=single 'lam=$${env.lam}' results_dir=results/sweeps/lam/single
 	$(MAKE) table-sweep
 
 table-sweep: install

@@ -4,7 +4,8 @@
 
 Reads the runs of ``experiment=sweep_swimmer`` (``<results>/swimmer/<setting>/swimmer/odd_even/single``)
 and ``experiment=sweep_lam`` (``<results>/lam/lam<lam>/<env>/<views>/copier``, and the reference
-``<results>/lam/single/<env>/<views>/single``), each checked by ``control_data.read_run``, and
+``<results>/lam/single/<env>/<views>/single``; Swimmer's is the chosen row of its learner sweep),
+each checked by ``control_data.read_run``, and
 writes ``sweep.md`` (the README's sweep tables) and ``sweep.csv`` (tidy: sweep, env, setting,
 method, view, mean, std, n, kl, score, chosen). The rules (configs/experiment/sweep_*.yaml):
 
@@ -35,6 +36,7 @@ SEEDS = [100, 101, 102]
 CSV_COLUMNS = ["sweep", "env", "setting", "method", "view", "mean", "std", "n", "kl", "score", "chosen"]
 SPLIT = {env: views for env, _, views in cd.ENVS}
 TITLE = {env: title for env, title, _ in cd.ENVS}
+REFERENCE = "single-view PG (reference)"
 
 
 def runs(folder: Path, method: str, seeds: list[int]) -> tuple[list, list[str]]:
@@ -106,13 +108,15 @@ def collect(root: Path, seeds: list[int]) -> tuple[list[dict], list[str]]:
             continue
         choose(lam_rows, key=lambda s: float(s.split("=")[1]))
         rows += lam_rows
-        found, bad = runs(root / "lam" / "single" / env / views / "single", "single", seeds)
-        problems += bad
-        if found:
-            ref = setting_rows("lam", env, "single-view PG (reference)", "single", found)
-            for r in ref:
-                r["chosen"] = False
-            rows += ref
+        if env == "swimmer":  # its reference is the chosen row of the learner sweep: the same runs
+            ref = [{**r, "sweep": "lam", "setting": REFERENCE} for r in swim if r.get("chosen")]
+        else:
+            found, bad = runs(root / "lam" / "single" / env / views / "single", "single", seeds)
+            problems += bad
+            ref = setting_rows("lam", env, REFERENCE, "single", found) if found else []
+        for r in ref:
+            r["chosen"] = False
+        rows += ref
     return rows, problems
 
 
