@@ -79,6 +79,12 @@ def test_readme_claims_and_sweep_tables_are_the_generated_ones():
         assert len(found) == n, name
         for t in found:
             assert t in readme, f"README's copy of a table of {name} differs: run make table-control table-sweep"
+    # control.md: per metric (greedy, stochastic, train) mean ± std, IQM, P(CoPiEr > PG); then the KL.
+    # The README shows greedy's and train's mean ± std and P, and the KL.
+    found = tables((TABLES / "control.md").read_text(encoding="utf-8"))
+    assert len(found) == 3 * 3 + 1
+    for i in (0, 2, 6, 8, 9):
+        assert found[i] in readme, f"README's copy of table {i} of control.md differs"
 
 
 def test_env_configs_hold_what_the_sweeps_chose():

@@ -55,7 +55,28 @@ def test_control_table_preset_composes_the_papers_grid():
     with initialize_config_dir(CONFIGS, version_base="1.3"):
         cfg = compose("config", overrides=["experiment=control_table"], return_hydra_config=True)
     params = dict(cfg.hydra.sweeper.params)
-    assert params == {"env": "acrobot,swimmer,hopper", "method": "copier,single,union,full", "seed": "0,1,2,3,4"}
+    assert params == {"env": "acrobot,swimmer,hopper", "method": "copier,single,union,full", "seed": "0,1,2,3,4,5,6,7,8,9"}
     assert cfg.hydra.mode.name == "MULTIRUN"
     assert cfg.hydra.launcher._target_.endswith("JoblibLauncher")
     assert cfg.total_timesteps == 512000 and cfg.results_dir == "results/control"
+
+
+def test_the_sweeps_that_tune_it_use_other_seeds_and_its_budget():
+    from hydra import compose, initialize_config_dir
+
+    from copier_run.cli import CONFIGS
+
+    def preset(name):
+        with initialize_config_dir(CONFIGS, version_base="1.3"):
+            return compose("config", overrides=[f"experiment={name}"], return_hydra_config=True)
+
+    table = preset("control_table")
+    reported = {int(s) for s in table.hydra.sweeper.params["seed"].split(",")}
+    for name in ("sweep_lam", "sweep_swimmer"):
+        cfg = preset(name)
+        tuned = {int(s) for s in cfg.hydra.sweeper.params["seed"].split(",")}
+        assert tuned == {100, 101, 102} and not tuned & reported, name
+        assert cfg.total_timesteps == table.total_timesteps and cfg.eval_every == table.eval_every, name
+        assert cfg.eval_episodes == table.eval_episodes, name
+    lam = preset("sweep_lam").hydra.sweeper.params
+    assert lam["lam"] == "0.003,0.01,0.03,0.1" and lam["method"] == "copier"

@@ -11,6 +11,8 @@ footer: |
   Examples:
     copier-run env=hopper views=odd_even                      # CoPiEr on Hopper, the paper's split
     copier-run -m seed=0,1,2 hydra/launcher=joblib            # three seeds on the local cores
+    copier-run experiment=control_table                       # the paper's control table, seeds 0-9
+    copier-run experiment=sweep_lam                           # the held-out lam sweep (seeds 100-102)
     copier-run env=mvc experiment=mvc_smoke                   # MVC co-training, a few minutes
     copier-run env=path_planning experiment=path_smoke        # path planning, a few minutes
 
