@@ -1,7 +1,8 @@
 env:
+  family: control
   id: Acrobot-v1
   default_views: first_second
-  lam: 0.1
+  lam: 0.003
   learner:
     algo: null
     n_steps: null
@@ -51,23 +52,28 @@ learner:
   baseline_reg: 1.0e-05
 learner_a: null
 learner_b: null
+graph_learner: null
+ilp_learner: null
+milp_learner: null
+qcqp_learner: null
 exchange:
   mode: interactive
   loss: kl
+  to: worse
 diagnostics:
   sigma: 0.05
   policy_bits: null
 method: single
 seed: 3
 total_timesteps: 512000
-lam: 0.1
+lam: 0.003
 lam_schedule: constant
 lam_final: 0.0
 eval_episodes: 10
 eval_every: 25
-eval_deterministic: true
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results/control
 overwrite: false
 quiet: true
+logger: csv

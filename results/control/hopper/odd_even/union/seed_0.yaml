@@ -1,4 +1,5 @@
 env:
+  family: control
   id: Hopper-v5
   default_views: odd_even
   lam: 0.01
@@ -51,9 +52,14 @@ learner:
   baseline_reg: 1.0e-05
 learner_a: null
 learner_b: null
+graph_learner: null
+ilp_learner: null
+milp_learner: null
+qcqp_learner: null
 exchange:
   mode: interactive
   loss: kl
+  to: worse
 diagnostics:
   sigma: 0.05
   policy_bits: null
@@ -65,9 +71,9 @@ lam_schedule: constant
 lam_final: 0.0
 eval_episodes: 10
 eval_every: 25
-eval_deterministic: true
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results/control
 overwrite: false
 quiet: true
+logger: csv

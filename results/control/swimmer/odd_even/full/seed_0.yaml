@@ -1,11 +1,12 @@
 env:
+  family: control
   id: Swimmer-v5
   default_views: odd_even
-  lam: 0.01
+  lam: 0.003
   learner:
     algo: null
-    n_steps: 1024
-    n_envs: 2
+    n_steps: 256
+    n_envs: 8
     learning_rate: null
     gamma: 0.9999
     gae_lambda: null
@@ -30,8 +31,8 @@ views:
   d: null
 learner:
   algo: pg
-  n_steps: 1024
-  n_envs: 2
+  n_steps: 256
+  n_envs: 8
   learning_rate: 0.01
   gamma: 0.9999
   gae_lambda: 1.0
@@ -51,23 +52,28 @@ learner:
   baseline_reg: 1.0e-05
 learner_a: null
 learner_b: null
+graph_learner: null
+ilp_learner: null
+milp_learner: null
+qcqp_learner: null
 exchange:
   mode: interactive
   loss: kl
+  to: worse
 diagnostics:
   sigma: 0.05
   policy_bits: null
 method: full
 seed: 0
 total_timesteps: 512000
-lam: 0.01
+lam: 0.003
 lam_schedule: constant
 lam_final: 0.0
 eval_episodes: 10
 eval_every: 25
-eval_deterministic: true
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results/control
 overwrite: false
 quiet: true
+logger: csv
