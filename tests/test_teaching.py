@@ -22,9 +22,9 @@ ITERS = 4096 // 2 // 256
 LEARN = ["total_timesteps=60000", "quiet=true"]
 LEARN_ITERS = 60000 // 2 // 2048
 #: A random policy on Acrobot-v1 scores -500 (it never swings up within the 500-step limit), as do
-#: both views of every TINY run here. At seed 0 the 60k run ends at -82.1 (A) and -80.1 (B) (the
-#: full default run, 200k steps, at -80.9 and -85.4). -150 is far above random and leaves ~70 of
-#: margin below what was measured.
+#: both views of every TINY run here. At seed 0 the 60k run ends at -81.4 (A) and -87.1 (B) (the
+#: full default run, 200k steps, at -81.0 and -81.3; both measured with env.lam = 0.003). -150 is
+#: far above random and leaves ~60 of margin below what was measured.
 LEARN_THRESHOLD = -150.0
 
 
