@@ -155,9 +155,8 @@ def markdown(rows: list[dict], seeds: list[int]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = cd.parse_args(argv, PROG, __doc__.splitlines()[0], "results/tables", "control_claims.md/.csv")
-    seeds = sorted(set(args.seeds))
-    res = cd.load(args.results, seeds)
-    code = cd.report(PROG, res, args.strict, sys.stderr)
+    res, code = cd.load_reported(PROG, args)
+    seeds = res.seeds
     if code:
         return code
     rows = compute(res)

@@ -24,6 +24,7 @@ import csv
 import io
 import json
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -261,3 +262,10 @@ def report(prog: str, res: Results, strict: bool, file) -> int:
     for line in problems:
         print(f"{prog}: {kind}: {line}", file=file)
     return 2 if res.errors or (strict and problems) else 0
+
+
+def load_reported(prog: str, args: argparse.Namespace) -> tuple[Results, int]:
+    """The runs of ``args.seeds`` under ``args.results``, their problems printed to stderr (see
+    :func:`report`), and the exit code: non-zero means nothing may be written."""
+    res = load(args.results, sorted(set(args.seeds)))
+    return res, report(prog, res, args.strict, sys.stderr)

@@ -114,8 +114,7 @@ def save(fig, path: Path, fmt: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = cd.parse_args(argv, PROG, __doc__.splitlines()[0], "results/figures", "control.png/.pdf", figure=True)
-    res = cd.load(args.results, sorted(set(args.seeds)))
-    code = cd.report(PROG, res, args.strict, sys.stderr)
+    res, code = cd.load_reported(PROG, args)
     if code:
         return code
     stem = "control" if (args.metric, args.band) == ("greedy", "iqm") else f"control_{args.metric}" + ("_std" if args.band == "std" else "")

@@ -278,9 +278,8 @@ def write_all(out: Path, files: dict[str, str]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = cd.parse_args(argv, PROG, __doc__.splitlines()[0], "results/tables", "control.md/.tex/.csv, control_poi.csv")
-    seeds = sorted(set(args.seeds))
-    res = cd.load(args.results, seeds)
-    code = cd.report(PROG, res, args.strict, sys.stderr)
+    res, code = cd.load_reported(PROG, args)
+    seeds = res.seeds
     if code:
         return code
     table, pois = compute(res), compute_poi(res)

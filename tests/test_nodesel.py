@@ -363,14 +363,19 @@ def test_dagger_collects_from_every_pass_and_policy_vs_default():
     assert np.mean(learned) <= np.mean(default)
 
 
-def test_dagger_early_stops_on_the_validation_instances():
-    n, p, budget = 16, 0.35, 10
+def small_split():
+    """3 training and 2 validation vertex-cover ILPs of 16 vertices, with brute-force optimal covers."""
+    n, p = 16, 0.35
     train_edges = [random_edges(n, p, 300 + s) for s in range(3)]
     val_edges = [random_edges(n, p, 400 + s) for s in range(2)]
     train = [vc_builder(n, e) for e in train_edges]
     val = [vc_builder(n, e) for e in val_edges]
-    targets = [brute_force_vc(n, e)[1] for e in train_edges]
-    val_targets = [brute_force_vc(n, e)[1] for e in val_edges]
+    return train, [brute_force_vc(n, e)[1] for e in train_edges], val, [brute_force_vc(n, e)[1] for e in val_edges]
+
+
+def test_dagger_early_stops_on_the_validation_instances():
+    budget = 10
+    train, targets, val, val_targets = small_split()
     cfg = RankNetConfig(max_epochs=40, patience=5, seed=0)
     out = dagger(train, targets, budget, passes=2, config=cfg, val_instances=val, val_targets=val_targets, seed=0)
     assert out.val_examples is not None and len(out.val_examples) > 0
@@ -381,13 +386,8 @@ def test_dagger_early_stops_on_the_validation_instances():
 
 def test_dagger_with_the_validation_pairs_of_an_earlier_call_learns_the_same_ranker():
     """Collected once or again, the validation set's oracle pairs are the same, so is the model."""
-    n, p, budget = 16, 0.35, 10
-    train_edges = [random_edges(n, p, 300 + s) for s in range(3)]
-    val_edges = [random_edges(n, p, 400 + s) for s in range(2)]
-    train = [vc_builder(n, e) for e in train_edges]
-    val = [vc_builder(n, e) for e in val_edges]
-    targets = [brute_force_vc(n, e)[1] for e in train_edges]
-    val_targets = [brute_force_vc(n, e)[1] for e in val_edges]
+    budget = 10
+    train, targets, val, val_targets = small_split()
     cfg = RankNetConfig(max_epochs=20, patience=5, seed=0)
     first = dagger(train[:2], targets[:2], budget, passes=1, config=cfg, val_instances=val, val_targets=val_targets, seed=0)
     again = dagger(train[2:], targets[2:], budget, passes=1, examples=first.examples, config=cfg,
