@@ -39,20 +39,20 @@ def main(cfg: DictConfig) -> str:
         if multirun:  # one job's problem: say it, and let the sweep's other jobs run
             print(f"copier-run: error: {exc}", file=sys.stderr, flush=True)
             return "error"
-        fail(str(exc))
+        fail(str(exc), exc.exit_code)
     except Interrupted as exc:
-        if exc.resume_from:
-            then = f"resume from the checkpoint at iteration {exc.resume_from}"
+        if exc.where:  # a combinatorial run says where it stopped and what it resumes from itself
+            where, then = exc.where, exc.then
         else:
-            then = "start it again (no checkpoint yet)"
-        print(f"copier-run: interrupted ({exc.name}) at iteration {exc.iteration}; rerun the same command to {then}",
-              file=sys.stderr, flush=True)
+            where = f"at iteration {exc.iteration}"
+            then = f"resume from the checkpoint at iteration {exc.resume_from}" if exc.resume_from else "start it again (no checkpoint yet)"
+        print(f"copier-run: interrupted ({exc.name}) {where}; rerun the same command to {then}", file=sys.stderr, flush=True)
         sys.exit(exc.exit_code)
 
 
-def fail(message: str) -> None:
+def fail(message: str, code: int = 2) -> None:
     print(f"copier-run: error: {message}", file=sys.stderr)
-    sys.exit(2)
+    sys.exit(code)
 
 
 def entry() -> None:

@@ -24,6 +24,10 @@ class Interrupted(BaseException):
         self.signum = signum
         self.iteration = 0  # the iteration that was running (set by the runner)
         self.resume_from = 0  # the last complete checkpoint's iteration (0: none)
+        #: a combinatorial run's own words: where it stopped ("in round 2 at test_013") and what a
+        #: rerun does ("resume at that instance"); None for control runs (iteration/resume_from)
+        self.where: str | None = None
+        self.then: str = "resume"
 
     @property
     def exit_code(self) -> int:
