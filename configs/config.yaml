@@ -18,7 +18,7 @@ seed: 0
 # The budget of one compared policy (CoPiEr splits it across its views). 200k steps on Acrobot
 # runs in a few minutes on 2 cores; the paper-scale budget is in experiment=control_table.
 total_timesteps: 200000
-lam: ${env.lam}         # per-env default, chosen by the sweep documented in the README
+lam: ${oc.select:env.lam,0.0}  # per-env default (README sweep); control only: the combinatorial envs have none
 lam_schedule: constant
 eval_episodes: 10
 eval_every: 10
@@ -34,3 +34,6 @@ hydra:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
   job:
     chdir: false
+  callbacks:
+    sweep_outcome:     # a sweep in which a job failed exits non-zero, naming how many (copier_run/cli.py)
+      _target_: copier_run.cli.SweepOutcome

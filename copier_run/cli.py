@@ -2,19 +2,62 @@
 
 from __future__ import annotations
 
+import signal
 import sys
-from pathlib import Path
+import threading
 
-import hydra
-from omegaconf import DictConfig
 
-from copier_run.config import register
-from copier_run.errors import RunError
-from copier_run.interrupt import Interrupted
+def _stop_while_importing(signum, frame) -> None:
+    # Ctrl-C in copier-run's first half second, while Hydra and OmegaConf import: nothing is written yet
+    print(f"copier-run: interrupted ({signal.Signals(signum).name}) before the run started; nothing was written",
+          file=sys.stderr, flush=True)
+    sys.exit(128 + signum)
+
+
+_BEFORE_IMPORTS = {}  # the handlers this module's imports replace for a moment (restored below)
+if threading.current_thread() is threading.main_thread():
+    for _s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(_s) is not signal.SIG_IGN:  # an ignored signal (nohup) stays ignored
+            _BEFORE_IMPORTS[_s] = signal.signal(_s, _stop_while_importing)
+
+import json  # noqa: E402 (the imports below are the ones the handler above covers)
+import shutil  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import hydra  # noqa: E402
+from hydra.core.utils import JobStatus  # noqa: E402
+from hydra.experimental.callback import Callback  # noqa: E402
+from hydra.types import RunMode  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from copier_run.config import register  # noqa: E402
+from copier_run.errors import RunError  # noqa: E402
+from copier_run.interrupt import Interrupted  # noqa: E402
 
 register()
+for _s, _h in _BEFORE_IMPORTS.items():  # entry() installs its own; importers keep theirs
+    signal.signal(_s, _h)
 #: the configs/ folder at the repository root (installed editable by `make install`)
 CONFIGS = str(Path(__file__).resolve().parent.parent / "configs")
+#: set once a run (or a sweep) has begun in this process: a signal outside a run's own handlers no
+#: longer means that nothing was written
+STARTED = False
+#: the sweep's jobs as SweepOutcome read them at its end: [{"code": exit code or 0, "overrides": [...]}]
+SWEEP_JOBS: list[dict] = []
+
+
+@dataclass
+class JobFailed:
+    """What a sweep job returns when it was refused (its line is already printed): Hydra would
+    stop collecting the other jobs' results at a raised exception, and print a traceback."""
+
+    code: int
+
+
+def mark_started() -> None:
+    global STARTED
+    STARTED = True
 
 
 @hydra.main(version_base="1.3", config_path=CONFIGS, config_name="config")
@@ -30,6 +73,7 @@ def main(cfg: DictConfig) -> str:
     multirun = hc.mode == RunMode.MULTIRUN
     try:
         plan = make_plan(cfg, list(hc.overrides.task))
+        mark_started()
         if getattr(plan, "family", "control") != "control":
             from copier_run.combinatorial.experiment import run as run_combinatorial
 
@@ -38,7 +82,7 @@ def main(cfg: DictConfig) -> str:
     except RunError as exc:
         if multirun:  # one job's problem: say it, and let the sweep's other jobs run
             print(f"copier-run: error: {exc}", file=sys.stderr, flush=True)
-            return "error"
+            return JobFailed(exc.exit_code)  # counted by SweepOutcome: the sweep exits non-zero
         fail(str(exc), exc.exit_code)
     except Interrupted as exc:
         if exc.where:  # a combinatorial run says where it stopped and what it resumes from itself
@@ -55,14 +99,112 @@ def fail(message: str, code: int = 2) -> None:
     sys.exit(code)
 
 
+class SweepOutcome(Callback):
+    """Hydra callback (configs/config.yaml, hydra.callbacks): a sweep in which a job failed exits
+    non-zero. Jobs may run in other processes (joblib, submitit), so each job leaves its outcome in
+    the sweep's folder (``<hydra.sweep.dir>/job_outcomes/<job num>.json``) and the sweep's own
+    process reads them at the end; entry() prints the closing line and exits."""
+
+    @staticmethod
+    def folder(config: DictConfig) -> Path:  # relative to where copier-run started (a job's cwd may differ)
+        return Path(str(config.hydra.runtime.cwd)) / str(config.hydra.sweep.dir) / "job_outcomes"
+
+    def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
+        mark_started()
+        SWEEP_JOBS.clear()
+        shutil.rmtree(self.folder(config), ignore_errors=True)  # a sweep dir given twice: this sweep's only
+
+    def on_job_end(self, config: DictConfig, job_return, **kwargs) -> None:
+        if config.hydra.mode != RunMode.MULTIRUN:
+            return
+        ok = job_return.status == JobStatus.COMPLETED  # else an exception, which Hydra re-raises itself
+        value = job_return.return_value if ok else None
+        code = value.code if isinstance(value, JobFailed) else 0 if ok else 1
+        folder = self.folder(config)
+        folder.mkdir(parents=True, exist_ok=True)
+        outcome = {"code": code, "overrides": list(config.hydra.overrides.task)}
+        (folder / f"{config.hydra.job.num}.json").write_text(json.dumps(outcome) + "\n", encoding="utf-8")
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        files = sorted(self.folder(config).glob("*.json"), key=lambda f: int(f.stem))
+        SWEEP_JOBS[:] = [json.loads(f.read_text(encoding="utf-8")) for f in files]
+
+
+def sweep_failures() -> tuple[str, int] | None:
+    """The closing line of a sweep in which jobs failed, and its exit code (the failed jobs' own
+    if they agree, else 1); None if none failed. Jobs skipped as complete or busy did not fail."""
+    from copier_run.precheck import as_typed
+
+    failed = [j for j in SWEEP_JOBS if j["code"]]
+    if not failed:
+        return None
+    common = set.intersection(*(set(j["overrides"]) for j in SWEEP_JOBS))  # name a job by what is its own
+    names = [as_typed(o for o in j["overrides"] if o not in common) or as_typed(j["overrides"]) for j in failed]
+    codes = {j["code"] for j in failed}
+    line = f"{len(failed)} of {len(SWEEP_JOBS)} sweep jobs failed ({'; '.join(names)}); the others ran"
+    return line, codes.pop() if len(codes) == 1 else 1
+
+
+class Stopped(BaseException):
+    """SIGINT or SIGTERM outside a run's own handlers (while the command line is checked, modules
+    import and Hydra composes, or between a sweep's jobs). Not an Interrupted, which a run's
+    handlers claim; a BaseException, which no ``except Exception`` swallows."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _stop(signum, frame) -> None:
+    raise Stopped(signum)
+
+
 def entry() -> None:
     """Console script: every job the command line asks for is checked first (one line, exit 2)."""
-    from copier_run.precheck import check_command_line
+    global STARTED
+    STARTED = False
+    SWEEP_JOBS.clear()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGINT, signal.SIGTERM):
+            previous[s] = signal.getsignal(s)
+            if previous[s] is not signal.SIG_IGN:  # an ignored signal (nohup, a background job) stays so
+                signal.signal(s, _stop)
+    try:
+        _entry()
+    except Stopped as exc:
+        for s in previous:  # a second Ctrl-C while this line is printed changes nothing
+            signal.signal(s, signal.SIG_IGN)
+        where = ("outside a run's training; rerun the same command to finish (complete runs are skipped)"
+                 if STARTED else "before the run started; nothing was written")
+        print(f"copier-run: interrupted ({exc}) {where}", file=sys.stderr, flush=True)
+        sys.exit(128 + exc.signum)
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
 
-    problem = check_command_line(CONFIGS, sys.argv[1:])
+
+def _entry() -> None:
+    from copier_run import precheck
+
+    sys.argv[1:] = precheck.free_kwargs(sys.argv[1:])  # env.kwargs.g=9.81 as Hydra's ++env.kwargs.g=9.81
+    try:
+        problem = precheck.check_command_line(CONFIGS, sys.argv[1:])
+    except RunError as exc:  # damaged state met while planning (a graph or map cache): exit 1, not 2
+        fail(str(exc), exc.exit_code)
     if problem:
         fail(problem)
+    try:  # --cfg job shows what the run records (env.learner applied), not Hydra's composition
+        shown = precheck.effective_config(CONFIGS, sys.argv[1:])
+    except RunError as exc:
+        fail(str(exc), exc.exit_code)
+    if shown is not None:
+        sys.stdout.write(shown)
+        return
     main()
+    failures = sweep_failures()
+    if failures:
+        fail(*failures)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ header: |
 
   Usage: copier-run [group=option ...] [key=value ...]        one run
          copier-run -m key=v1,v2 ...                          a sweep (Hydra multirun)
-         copier-run --cfg job [overrides]                     print the composed config
+         copier-run --cfg job [overrides]                     print the config the run records
 footer: |
   Examples:
     copier-run env=hopper views=odd_even                      # CoPiEr on Hopper, the paper's split
@@ -16,6 +16,9 @@ footer: |
     copier-run env=mvc experiment=mvc_smoke                   # MVC co-training, a few minutes
     copier-run env=path_planning experiment=path_smoke        # path planning, a few minutes
 
+  Sweeps: each job must write its own run; a key that is not in a run's folder name (Records, below:
+  lam, learner.*, exchange.*, env.kwargs.* are not) needs its own results_dir per value, e.g.
+  'results_dir=results/lam$\${lam}'. A sweep in which a job failed exits non-zero, naming how many.
   Precedence: a value on the command line wins over every preset (env, experiment); the env's
   env.learner settings win over the learner groups' files unless the command line sets that
   learner key; of two values for one key on the command line, the last wins.
@@ -35,7 +38,7 @@ template: |
   method=copier|single|union|full    CoPiEr, or a baseline of the paper
   seed=INT                           seeds model init, env resets and action sampling (>= 0)
   total_timesteps=INT                env steps of one compared policy (CoPiEr splits it over views)
-  lam=FLOAT                          weight of the auxiliary loss (default: the env's env.lam)
+  lam=FLOAT                          weight of the auxiliary loss (default: the env's env.lam; control envs)
   lam_schedule=constant|linear       linear goes from lam to lam_final over the run
   exchange.loss=kl|bc                the auxiliary loss: KL to the partners or behaviour cloning
   views.a=[..] views.b=[..]          custom views: the state coordinates each view keeps
@@ -51,6 +54,7 @@ template: |
   method=copier|single|retrospective|scip|approx|gurobi
   env.scale=100-200|200-300|300-400|400-500 env.node_budget=INT env.rounds=INT
   env.label_time_limit=S env.best_time_limit=S env.sizes.<split>=INT exchange.to=worse|both
+  graph_learner.demo_c=FLOAT (the demonstrations' weight) graph_learner.bc_steps=INT (round-0 BC steps)
   env=path_planning (risk-aware path planning, Section 6.3):
   method=copier|single|retrospective|scip|gurobi
   env.maps=code|appendix|smoke env.waypoints=INT env.milp_node_budget=INT env.qcqp_node_budget=INT
