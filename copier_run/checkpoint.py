@@ -16,6 +16,7 @@ import numpy as np
 import torch as th
 
 from copier_run import envs as envlib
+from copier_run.errors import DamagedError
 from copier_run.learners.aux import AuxOptimizer
 
 MARKER = "COMPLETE"
@@ -71,26 +72,58 @@ def save(root: Path, iteration: int, agents, run_state: dict) -> Path:
 
 
 def load(path: Path, agents) -> dict:
-    """Restore ``agents`` in place from checkpoint folder ``path``; returns the saved run state."""
-    with open(path / "state.pkl", "rb") as f:
-        state = pickle.load(f)
+    """Restore ``agents`` in place from checkpoint folder ``path``; returns the saved run state.
+
+    Raises DamagedError naming the file if the checkpoint cannot be loaded. The runner loads it
+    before it changes anything on disk, so a refused resume leaves the CSV as it was.
+    """
+    state_file = path / "state.pkl"
+    try:
+        with open(state_file, "rb") as f:
+            state = pickle.load(f)
+        mine = {a.name: state["agents"][a.name] for a in agents}
+        if state["iteration"] != iteration_of(path):
+            raise ValueError(f"it holds iteration {state['iteration']!r}, not {iteration_of(path)}")
+        missing = {"wall", "started", "timing", "eval_steps"} - set(state["run"])  # what the runner reads next
+        if missing:
+            raise KeyError(", ".join(sorted(missing)))
+    except Exception as exc:  # a file written by us that does not load is damaged, whatever the error
+        raise _damaged(state_file, exc) from None
     for a in agents:
-        s = state["agents"][a.name]
+        zip_file = path / f"{a.name}.zip"
         model = a.learner.model
         wrapped = model.policy.optimizer
         # SB3 loads optimiser state only into a real torch optimiser: unwrap while loading.
         model.policy.optimizer = wrapped.optimizer if isinstance(wrapped, AuxOptimizer) else wrapped
-        model.set_parameters(str(path / f"{a.name}.zip"), exact_match=True, device="cpu")
-        model.policy.optimizer = wrapped
-        model.num_timesteps = s["model"]["num_timesteps"]
-        model._n_updates = s["model"]["_n_updates"]
-        if "baseline_coeffs" in s["model"]:
-            model.baseline.coeffs = s["model"]["baseline_coeffs"]
-            model.episodes = s["model"]["episodes"]
-        a.learner.aux.rng.bit_generator.state = s["aux_rng"]
-        a.collector.set_state(s["collector"])
-        a.collector.envs = [envlib.set_state(e, es) for e, es in zip(a.collector.envs, s["envs"])]
-    np.random.set_state(state["np_global"])
-    random.setstate(state["py_random"])
-    th.set_rng_state(state["torch"])
+        try:
+            model.set_parameters(str(zip_file), exact_match=True, device="cpu")
+        except Exception as exc:
+            raise _damaged(zip_file, exc) from None
+        finally:
+            model.policy.optimizer = wrapped
+    try:
+        for a in agents:
+            s = mine[a.name]
+            model = a.learner.model
+            model.num_timesteps = s["model"]["num_timesteps"]
+            model._n_updates = s["model"]["_n_updates"]
+            if "baseline_coeffs" in s["model"]:
+                model.baseline.coeffs = s["model"]["baseline_coeffs"]
+                model.episodes = s["model"]["episodes"]
+            a.learner.aux.rng.bit_generator.state = s["aux_rng"]
+            a.collector.set_state(s["collector"])
+            a.collector.envs = [envlib.set_state(e, es) for e, es in zip(a.collector.envs, s["envs"])]
+        np.random.set_state(state["np_global"])
+        random.setstate(state["py_random"])
+        th.set_rng_state(state["torch"])
+    except Exception as exc:
+        raise _damaged(state_file, exc) from None
     return state
+
+
+def _damaged(file: Path, exc: Exception) -> DamagedError:
+    why = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
+    return DamagedError(
+        f"{file}: the checkpoint cannot be loaded ({type(exc).__name__}{': ' + why if why else ''}); "
+        f"delete {file.parent} to resume from an earlier checkpoint or the start, or use overwrite=true"
+    )

@@ -132,6 +132,13 @@ def check_family_keys(cfg: DictConfig, overrides) -> None:
     here = f"env={env_choice}" if env_choice else f"the {fam} family"
     for o in overrides:
         key = o.split("=", 1)[0].lstrip("+~")
+        if fam != Family.control.value and key in ("exchange", "exchange.mode"):
+            # the combinatorial code never reads the exchange mode (the default config has one; only a
+            # choice on the command line is refused): say what does what it asks
+            raise ConfigError(key, o.split("=", 1)[1] if "=" in o else None,
+                              f"does not apply to {here}: method=copier always exchanges solutions; "
+                              "method=single trains the views without exchange, and exchange.to=worse|both "
+                              "chooses who is taught")
         mine = FAMILY_KEYS[fam]
         for other, keys in FAMILY_KEYS.items():
             if other == fam or any(key == k or key.startswith(k + ".") for k in mine):
@@ -178,6 +185,11 @@ def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
 
     if OmegaConf.is_missing(cfg.env, "id"):
         raise ConfigError("env.id", "???", "is required: name a gymnasium id, e.g. env=gym env.id=Pendulum-v1")
+    # gymnasium refuses 0 itself (TimeLimit), but takes -1 as "no time limit": an env that never ends
+    # an episode by itself (Pendulum) would then hang the first evaluation.
+    steps = cfg.env.kwargs.get("max_episode_steps")
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
+        raise ConfigError("env.kwargs.max_episode_steps", steps, "must be a positive integer (the steps after which an episode is cut)")
     obs_space, action_space = env_spaces(cfg.env.id, json.dumps(OmegaConf.to_container(cfg.env.kwargs), sort_keys=True))
     n = obs_space.shape[0]
     split = cfg.env.default_views if cfg.views.split == "default" else cfg.views.split

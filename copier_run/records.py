@@ -19,6 +19,7 @@ import subprocess
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -132,11 +133,30 @@ class CsvCheck:
     problem: str | None
 
 
-def check_csv(path: Path, views: list[str]) -> CsvCheck:
+#: what :func:`check_csv` holds a row's derived columns against: ``(iteration, row) -> {column:
+#: (allowed value, ...)}``, a value being a float (NaN matches NaN) or, for text columns, a str
+Derived = Callable[[int, dict], dict[str, tuple]]
+
+
+def _matches(text: str, allowed: tuple) -> bool:
+    for a in allowed:
+        if isinstance(a, str):
+            if text == a:
+                return True
+        else:
+            v = float(text)
+            if v == a or (math.isnan(v) and math.isnan(a)):
+                return True
+    return False
+
+
+def check_csv(path: Path, views: list[str], derived: Derived | None = None) -> CsvCheck:
     """Check a run CSV against the schema: the header, then (iteration, view) rows 1..last once each.
 
-    A row is whole when it has every column and its numeric columns parse; anything else (a
-    half-written last line, missing, duplicated or out-of-order rows) ends the trusted prefix.
+    A row is whole when it has every column, its numeric columns parse and, with ``derived``, the
+    columns its iteration and the config fix (``timesteps``, ``total_timesteps``, ``lam``, ...)
+    hold those values; anything else (a half-written last line, missing, duplicated or
+    out-of-order rows, an edited step count) ends the trusted prefix.
     """
     if not path.exists():
         return CsvCheck(0, "the file is missing")
@@ -164,6 +184,12 @@ def check_csv(path: Path, views: list[str]) -> CsvCheck:
             seen = set(expected[:n])
             kind = "a duplicate row" if got in seen else "a row out of order (rows are missing before it)"
             return CsvCheck(good, f"{where} is {kind}: iteration {got[0]} view {got[1]}, expected iteration {it} view {view}")
+        for c, allowed in (derived(it, row) if derived else {}).items():
+            if not _matches(row[c], allowed):
+                text = c in ("view", "teacher")
+                want = " or ".join(repr(a) if text else _fmt(a) for a in allowed)
+                got = repr(row[c]) if text else row[c]
+                return CsvCheck(good, f"{where} has {c}={got}, but iteration {it} of view {view} has {c}={want}")
         if view == views[-1]:
             good = it
     if tail:

@@ -7,10 +7,12 @@ its learner's own gradient steps plus the auxiliary loss, and the iteration's ro
 
 from __future__ import annotations
 
+import errno
 import json
 import shutil
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
@@ -21,7 +23,7 @@ from omegaconf import OmegaConf, open_dict
 
 from copier_run import checkpoint, diagnostics, exchange, learners, tblog
 from copier_run.envs import make_envs
-from copier_run.errors import ConfigError, RunError
+from copier_run.errors import ConfigError, DamagedError, RunError
 from copier_run.interrupt import Interrupted, Signals
 from copier_run.plan import Plan, PolicySpec
 from copier_run.config import ENV_SCHEMAS, RUNTIME_KEYS, RunConfig, family_of
@@ -139,6 +141,40 @@ def row_labels(plan: Plan) -> list[str]:
     return [label for spec in plan.policies for label in spec.eval_views]
 
 
+def derived_columns(plan: Plan):
+    """For :func:`check_csv`: the values a row's iteration and the config fix, exactly as
+    :func:`iteration` computes them, so an edited step count or weight is damage, not data.
+
+    ``timesteps`` = iteration x the row's policy's n_steps x n_envs; ``total_timesteps`` = iteration
+    x the sum of every policy's batch; ``lam``: the scheduled weight where the view had auxiliary
+    targets, else 0 (CoPiEr interactive: every view every iteration; trajectory: the views a
+    ``teacher`` handed demonstrations to; baselines and exchange=none: never); the four returns are
+    NaN at iterations that are not evaluated.
+    """
+    cfg, n = plan.cfg, plan.iterations
+    batch = {label: spec.learner.n_steps * spec.learner.n_envs for spec in plan.policies for label in spec.eval_views}
+    total = sum(spec.learner.n_steps * spec.learner.n_envs for spec in plan.policies)
+    mode = plan.exchange
+    labels = row_labels(plan)
+    nan = float("nan")
+
+    def expected(it: int, row: dict) -> dict[str, tuple]:
+        view = row["view"]
+        out = {"timesteps": (it * batch[view],), "total_timesteps": (it * total,)}
+        if mode == "interactive":
+            out["teacher"], out["lam"] = ("",), (lam_at(cfg, it, n),)
+        elif mode == "trajectory":
+            out["teacher"] = ("", *(v for v in labels if v != view))
+            out["lam"] = (lam_at(cfg, it, n) if row["teacher"] else 0.0,)
+        else:
+            out["teacher"], out["lam"] = ("",), (0.0,)
+        if not (it % cfg.eval_every == 0 or it == n):
+            out.update({c: (nan,) for c in ("return_mean", "return_std", "stoch_return_mean", "stoch_return_std")})
+        return out
+
+    return expected
+
+
 def saved_config(path, cfg) -> dict:
     """A run's saved config over the current schema's defaults, so that a key added to the schema
     after the run was made (at its default) is no difference."""
@@ -174,8 +210,8 @@ def inspect(plan: Plan) -> Decision:
         )
     # Complete only when the metadata says so (written after the final rows and checkpoint) and
     # the CSV holds exactly every row: anything else resumes, or is refused.
-    status = json.loads(p.meta.read_text()).get("status") if p.meta.exists() else None
-    check = check_csv(p.csv, row_labels(plan)) if p.csv.exists() else CsvCheck(0, None)
+    status, meta_problem = read_status(p.meta)
+    check = check_csv(p.csv, row_labels(plan), derived_columns(plan)) if p.csv.exists() else CsvCheck(0, None)
     good, problem = check.good, check.problem
     if good > plan.iterations:
         good, problem = plan.iterations, f"it has rows beyond the last iteration {plan.iterations}"
@@ -184,15 +220,38 @@ def inspect(plan: Plan) -> Decision:
     ckpt = checkpoint.latest(p.ckpt)
     at = checkpoint.iteration_of(ckpt)
     if good < at:  # rows the checkpoint cannot give back
-        raise RunError(
+        raise DamagedError(
             f"{p.csv}: {problem or 'rows are missing'}; the rows up to the checkpoint at iteration {at} "
             f"cannot be recomputed; use overwrite=true to run it again"
         )
-    note = None
+    since = f"the checkpoint at iteration {at}" if at else "the start"
+    notes = []
+    if meta_problem:
+        notes.append(f"repairing {p.meta}: {meta_problem}; it is written again as the run resumes from {since}")
     if problem:
-        since = f"the checkpoint at iteration {at}" if at else "the start"
-        note = f"repairing {p.csv}: {problem}; recomputing the rows after iteration {at} from {since}"
-    return Decision("resume", ckpt, at, note)
+        notes.append(f"repairing {p.csv}: {problem}; recomputing the rows after iteration {at} from {since}")
+    return Decision("resume", ckpt, at, "\n".join(notes) or None)
+
+
+def read_status(meta) -> tuple[str | None, str | None]:
+    """The status in a run's metadata (None if there is none) and what is wrong with the file, if anything.
+
+    The metadata only says whether the run finished; the CSV and the checkpoint hold the run
+    itself. So a metadata file that is not JSON counts as "not complete": the run resumes from
+    its checkpoint (a finished run from its final one, which trains nothing) and writes it anew,
+    rather than asking to throw the run away with overwrite=true.
+    """
+    if not meta.exists():
+        return None, None
+    try:
+        data = json.loads(meta.read_text(encoding="utf-8"))
+    except ValueError as exc:  # json.JSONDecodeError and UnicodeDecodeError both are
+        return None, f"it is not JSON ({str(exc).splitlines()[0]})"
+    except OSError as exc:  # a folder in its place, no permission: rewriting it would fail too
+        raise DamagedError(f"{meta}: cannot be read ({exc.strerror}); delete it so the run resumes from its CSV and checkpoint, or use overwrite=true") from None
+    if not isinstance(data, dict):
+        return None, f"it is not a JSON object but {type(data).__name__} {json.dumps(data)[:40]}"
+    return data.get("status"), None
 
 
 def apply(plan: Plan, d: Decision) -> None:
@@ -241,40 +300,92 @@ def run(plan: Plan, multirun: bool = False) -> str:
         decision = inspect(plan)  # again, now that no one else can change the files
         if decision.kind == "complete":
             return "complete"
-        if decision.note and not plan.cfg.quiet:
-            print(f"copier-run: {decision.note}", flush=True)
-        apply(plan, decision)
         return train(plan, decision)
     finally:
         lock.release()
 
 
+class WriteFailed(RunError):
+    """A write to the run's own files failed (a full disk, a quota): not bad input, so exit 1."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, errno_: int | None = None):
+        super().__init__(message)
+        self.errno = errno_
+
+
+@contextmanager
+def writing(path):
+    """Turn an OSError of the writes inside into a WriteFailed naming ``path`` (a failed
+    ``write()`` names no file itself)."""
+    try:
+        yield
+    except OSError as exc:
+        raise WriteFailed(f"cannot write {exc.filename or path}: {exc.strerror or exc}", exc.errno) from None
+
+
+def mark(plan: Plan, meta: dict | None, **fields) -> bool:
+    """Best effort: record ``fields`` (a final status) in the run's metadata; False if that failed.
+
+    ``meta`` is this launch's metadata; None before it was written, when the previous launch's
+    file (if it is a JSON object) is updated instead.
+    """
+    if meta is None:
+        try:
+            meta = json.loads(plan.paths.meta.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return False
+        if not isinstance(meta, dict):
+            return False
+    meta.update(fields)
+    try:
+        write_json(plan.paths.meta, meta)
+    except OSError:  # the disk that failed the run may fail this write too
+        return False
+    return True
+
+
 def train(plan: Plan, decision: Decision) -> str:
-    cfg = plan.cfg
+    cfg, p = plan.cfg, plan.paths
     with Signals() as signals:
         th.set_num_threads(cfg.torch_threads)
         start, wall0, started = decision.keep, 0.0, datetime.now(timezone.utc).isoformat()
         it = last_ckpt = start
+        meta = None  # this launch's metadata, once written
         try:
             agents = build_agents(plan)
             timing = {"rollout": 0.0, "buffer": 0.0, "exchange": 0.0, "update": 0.0, "aux_loss": 0.0, "diagnostics": 0.0,
                       "evaluation": 0.0, "checkpoint": 0.0}
             eval_steps = 0
             if decision.ckpt is not None:
+                # Loaded in full before anything on disk changes: a checkpoint that cannot be
+                # loaded is refused (DamagedError) with the CSV and metadata as they were.
                 saved = checkpoint.load(decision.ckpt, agents)
                 start, wall0, started = saved["iteration"], saved["run"]["wall"], saved["run"]["started"]
                 timing, eval_steps = saved["run"]["timing"], saved["run"]["eval_steps"]
             it, last_ckpt = start, start
+            if decision.note and not cfg.quiet:
+                for line in decision.note.split("\n"):
+                    print(f"copier-run: {line}", flush=True)
             with signals.critical():
-                write_text(plan.paths.config, OmegaConf.to_yaml(config_dict(cfg)))
-                meta = {**metadata_dict(), "started": started, "status": "running", "iterations": plan.iterations,
-                        "torch_threads": th.get_num_threads()}
-                write_json(plan.paths.meta, meta)
-                log = CsvLog(plan.paths.csv)
-            tb = tblog.open_log(plan, agents)
+                with writing(p.csv):
+                    apply(plan, decision)
+                with writing(p.config):
+                    write_text(p.config, OmegaConf.to_yaml(config_dict(cfg)))
+                with writing(p.meta):
+                    new = {**metadata_dict(), "started": started, "status": "running", "iterations": plan.iterations,
+                           "torch_threads": th.get_num_threads()}
+                    write_json(p.meta, new)
+                    meta = new
+                with writing(p.csv):
+                    log = CsvLog(p.csv)
+            with writing(tblog.folder(p.csv)):
+                tb = tblog.open_log(plan, agents)
             if not cfg.quiet:
-                how = f"resuming at iteration {start + 1}" if start else "starting"
-                print(f"copier-run: {how}; writing {plan.paths.csv}", flush=True)
+                how = (f"all {start} iterations are on disk; finishing" if start == plan.iterations
+                       else f"resuming at iteration {start + 1}" if start else "starting")
+                print(f"copier-run: {how}; writing {p.csv}", flush=True)
             progress = Progress(plan.iterations, start, cfg.quiet)
             t0 = time.perf_counter() - wall0
             try:
@@ -284,39 +395,52 @@ def train(plan: Plan, decision: Decision) -> str:
                     wall = time.perf_counter() - t0
                     for r in rows:
                         r["wall_time_s"] = round(wall, 3)
-                    with signals.critical():
+                    with signals.critical(), writing(p.csv):
                         log.append(rows)
-                    tb.write(rows)
+                    with writing(tblog.folder(p.csv)):
+                        tb.write(rows)
                     total = rows[0]["total_timesteps"]
                     progress.update(it, plan.iterations, total, returns, total / max(wall, 1e-9), bool(returns))
                     if it % cfg.checkpoint_every == 0 or it == plan.iterations:
                         tc = time.perf_counter()
-                        with signals.critical():
-                            checkpoint.save(plan.paths.ckpt, it, agents, {"wall": wall, "started": started, "timing": timing, "eval_steps": eval_steps})
+                        with signals.critical(), writing(p.ckpt):
+                            checkpoint.save(p.ckpt, it, agents, {"wall": wall, "started": started, "timing": timing, "eval_steps": eval_steps})
                             last_ckpt = it
                         timing["checkpoint"] += time.perf_counter() - tc
             finally:
                 progress.close()
                 tb.close()
+            wall = time.perf_counter() - t0
+            total = sum(a.learner.model.num_timesteps for a in agents)
+            meta.update(
+                status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 3),
+                train_timesteps=total, eval_timesteps=eval_steps, steps_per_s=round(total / wall, 1),
+                timing_s={k: round(v, 3) for k, v in timing.items()},
+            )
         except Interrupted as exc:
             exc.iteration, exc.resume_from = max(it, start + 1), last_ckpt
-            if plan.paths.meta.exists():
-                meta = json.loads(plan.paths.meta.read_text())
-                meta.update(status="interrupted", interrupted=datetime.now(timezone.utc).isoformat(),
-                            signal=exc.name, interrupted_at_iteration=exc.iteration, resume_from_iteration=exc.resume_from)
-                write_json(plan.paths.meta, meta)
+            mark(plan, meta, status="interrupted", interrupted=datetime.now(timezone.utc).isoformat(), signal=exc.name,
+                 interrupted_at_iteration=exc.iteration, resume_from_iteration=exc.resume_from)
             raise
-        wall = time.perf_counter() - t0
-        total = sum(a.learner.model.num_timesteps for a in agents)
-        meta.update(
-            status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 3),
-            train_timesteps=total, eval_timesteps=eval_steps, steps_per_s=round(total / wall, 1),
-            timing_s={k: round(v, 3) for k, v in timing.items()},
-        )
-        with signals.critical():
-            write_json(plan.paths.meta, meta)
+        except WriteFailed as exc:
+            marked = mark(plan, meta, status="failed", failed=datetime.now(timezone.utc).isoformat(), error=str(exc),
+                          failed_at_iteration=max(it, start + 1))
+            then = f"resume from the checkpoint at iteration {last_ckpt}" if last_ckpt else "start it again (no checkpoint yet)"
+            status = f"{p.meta.name} is marked failed" if marked else f"{p.meta.name} could not be marked failed either"
+            fix = "free space" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else "fix that"
+            raise WriteFailed(f"{exc}; {status}; {fix} and rerun the same command to {then}", exc.errno) from None
+        except Exception:  # a bug or a failing library: never leave this launch's run marked running
+            if meta is not None:
+                mark(plan, meta, status="failed", failed=datetime.now(timezone.utc).isoformat())
+            raise
+        try:
+            with signals.critical(), writing(p.meta):  # outside the handlers: a stop now finds the run complete
+                write_json(p.meta, meta)
+        except WriteFailed as exc:
+            raise WriteFailed(f"{exc}; every row and the final checkpoint are on disk: free space and rerun the "
+                              "same command to finish it", exc.errno) from None
     if not cfg.quiet:
-        print(f"done: {total} env steps in {wall:.1f} s ({total / wall:.0f} steps/s); results in {plan.paths.csv}")
+        print(f"done: {total} env steps in {wall:.1f} s ({total / wall:.0f} steps/s); results in {p.csv}")
     return "done"
 
 

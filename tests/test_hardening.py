@@ -83,14 +83,14 @@ def test_second_process_is_refused_a_sweep_skips_and_sigint_stops_cleanly(tmp_pa
     assert_complete(rows, ["A", "B"], max(int(r["iteration"]) for r in rows))
 
 
-def test_lock_dies_with_its_holder(tmp_path):
+def test_lock_dies_with_its_holder(killed_at_6, tmp_path):
     # kill -9 leaves seed_0.lock on disk; it must not block the rerun (the OS lock died with the process)
     args = [*TINY, "checkpoint_every=2"]
-    killed = run_killed_at(tmp_path, 4, *args)
-    stem = run_base(killed.res, "acrobot", "copier")
+    res = copy_run(killed_at_6, tmp_path)  # killed -9 at iteration 6, checkpoint 4
+    stem = run_base(res, "acrobot", "copier")
     assert stem.with_suffix(".lock").exists()
-    r = ok(run_cli(tmp_path, *args, "quiet=false"))
-    assert "resuming at iteration 3" in r.stdout, r.describe()
+    r = ok(run_cli(tmp_path, *args, "quiet=false", res=res))
+    assert "resuming at iteration 5" in r.stdout, r.describe()
 
 
 # ---------------------------------------------------------------------- 2. SIGTERM and resume
@@ -99,7 +99,7 @@ RESUME = ["total_timesteps=24576", "learner.n_steps=128", "learner.n_envs=8", "e
           "checkpoint_every=2", "quiet=false"]  # 12 iterations per view
 
 
-def test_sigterm_marks_interrupted_and_the_rerun_matches_an_uninterrupted_run(tmp_path):
+def test_sigterm_marks_interrupted_and_the_rerun_matches_an_uninterrupted_run(shared_runs, tmp_path):
     proc, res = start(tmp_path / "killed", RESUME)
     stem = run_base(res, "acrobot", "copier")
     try:
@@ -119,8 +119,9 @@ def test_sigterm_marks_interrupted_and_the_rerun_matches_an_uninterrupted_run(tm
     resume = meta["resume_from_iteration"]
     assert resume >= 4
 
-    runs = run_many({"resume": (tmp_path / "killed", RESUME), "ref": (tmp_path / "ref", RESUME)})
-    r, ref = ok(runs["resume"]), ok(runs["ref"])
+    # the uninterrupted run is test_cli.RESUME's, made once per session (quiet is a runtime key)
+    shared_runs.start("resume-ref")
+    r, ref = ok(run_cli(tmp_path / "killed", *RESUME)), shared_runs.get("resume-ref")
     assert f"resuming at iteration {resume + 1}" in r.stdout, r.describe()
     rows = read_rows(stem.with_suffix(".csv"))
     assert_complete(rows, ["A", "B"], 12)
@@ -133,17 +134,16 @@ def test_sigterm_marks_interrupted_and_the_rerun_matches_an_uninterrupted_run(tm
 
 
 @pytest.fixture(scope="module")
-def killed_at_6(tmp_path_factory) -> Path:
-    """TINY with checkpoints every 2 iterations, killed -9 at iteration 6: rows 1..6, checkpoint 4."""
-    base = tmp_path_factory.mktemp("killed6")
-    run_killed_at(base, 6, *TINY, "checkpoint_every=2")
-    return base / "res"
+def killed_at_6(shared_runs) -> Path:
+    """TINY with checkpoints every 2 iterations, killed -9 at iteration 6: rows 1..6, checkpoint 4
+    (made once per session, conftest.py; copied before use)."""
+    return shared_runs.get("killed-at-6")
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> list[dict]:
-    r = ok(run_cli(tmp_path_factory.mktemp("ref"), *TINY, "checkpoint_every=2"))
-    return read_rows(run_base(r.res, "acrobot", "copier").with_suffix(".csv"))
+def reference(shared_runs) -> list[dict]:
+    """The rows of the uninterrupted TINY run (test_cli's base_run; checkpoint_every is a runtime key)."""
+    return read_rows(run_base(shared_runs.get("tiny").res, "acrobot", "copier").with_suffix(".csv"))
 
 
 def copy_run(src: Path, dst: Path) -> Path:
@@ -190,19 +190,19 @@ def test_damage_before_the_checkpoint_is_refused(killed_at_6, tmp_path, how, wor
     damage(csv, how)
     before = snapshot(res)
     r = run_cli(tmp_path, *TINY, "checkpoint_every=2", "quiet=false", res=res)
-    assert r.returncode == 2 and "Traceback" not in r.output, r.describe()
+    assert r.returncode == 1 and "Traceback" not in r.output, r.describe()  # damaged state: exit 1
     (line,) = r.stderr.strip().splitlines()
     assert str(csv) in line and words in line and "overwrite=true" in line, line
     assert snapshot(res) == before, "a refused run changed files"
 
 
-def test_damaged_complete_run_is_never_reported_complete(reference, tmp_path):
-    r0 = ok(run_cli(tmp_path / "done", *TINY, "checkpoint_every=2"))
-    csv = run_base(r0.res, "acrobot", "copier").with_suffix(".csv")
+def test_damaged_complete_run_is_never_reported_complete(reference, shared_runs, tmp_path):
+    res = copy_run(shared_runs.get("tiny").res, tmp_path / "done")  # a complete run (final checkpoint only)
+    csv = run_base(res, "acrobot", "copier").with_suffix(".csv")
     lines = lines_of(csv)
     csv.write_text("\n".join([lines[0], *lines[1:5], *lines[7:-1]]) + "\n")  # iteration 3 lost
     r = run_cli(tmp_path / "done", *TINY, "checkpoint_every=2", "quiet=false")
-    assert r.returncode == 2 and "complete" not in r.stdout, r.describe()
+    assert r.returncode == 1 and "complete" not in r.stdout, r.describe()  # damaged state: exit 1
     assert str(csv) in r.stderr and "overwrite=true" in r.stderr
     # a duplicated last row after the final checkpoint is repaired, then the run is complete
     csv.write_text("\n".join(lines[:-1] + lines[-3:-1]) + "\n")

@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3 import A2C, PPO
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -149,7 +149,9 @@ def build(cfg, obs_space: gym.Space, action_space: gym.Space, seed: int) -> Lear
             normalize_advantage=cfg.normalize_advantage, **common,
         )
         minibatch = None
-    model.set_logger(configure(folder=None, format_strings=[]))
+    # A logger that writes nothing: SB3's configure(folder=None) would make an empty SB3-<date> folder
+    # in the system temp dir for every policy (logger=tensorboard sets its own, see tblog.py).
+    model.set_logger(Logger(folder=None, output_formats=[]))
     aux = attach(model.policy, minibatch, seed)
     return Learner(model, aux, cfg.algo)
 
