@@ -152,6 +152,14 @@ def read_run(csv_path: Path, method: str) -> pd.DataFrame:
             what = f"iterations {gaps[:5]} missing" if gaps else f"iterations {dups[:5]} repeated"
             raise DataError(csv_path, f"malformed: view {v}: {what}")
     records.sort(key=lambda r: (r["iteration"], r["view"]))
+    # Every iteration trains each policy on the same batch, so the step counts are the iteration
+    # times their value at iteration 1: an edited count is damage (the runner checks them exactly).
+    first = {r["view"]: r for r in records if r["iteration"] == 1}
+    for r in records:
+        for col in ("timesteps", "total_timesteps"):
+            if r[col] != r["iteration"] * first[r["view"]][col]:
+                raise DataError(csv_path, f"malformed: view {r['view']}: {col}={r[col]} at iteration {r['iteration']}, "
+                                          f"expected {r['iteration']} x {first[r['view']][col]} (its value at iteration 1)")
     for r in records:
         if r["iteration"] != n_iter:
             continue
