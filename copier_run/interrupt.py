@@ -29,6 +29,9 @@ class Interrupted(BaseException):
         self.where: str | None = None
         self.then: str = "resume"
 
+    def __reduce__(self):  # rebuilt from the signal number when a labelling worker process sends it back
+        return type(self), (self.signum,)
+
     @property
     def exit_code(self) -> int:
         return 128 + self.signum  # the shell's convention: 130 for SIGINT, 143 for SIGTERM

@@ -71,8 +71,12 @@ class BnbView:
         # The ranking model, and beside it DAgger's aggregated pairs (a resumed run keeps
         # aggregating them): the model is small enough to commit, the pairs are not (19 MB for a
         # path-planning run's round 0).
-        th.save({"model": self.model}, path)
-        th.save({"examples": self.examples}, pairs_path(path))
+        # Through Python file objects: a full disk is then an OSError (ENOSPC) the run reports with
+        # one line, where torch's own file writer raises a RuntimeError that names no cause.
+        with open(path, "wb") as f:
+            th.save({"model": self.model}, f)
+        with open(pairs_path(path), "wb") as f:
+            th.save({"examples": self.examples}, f)
 
     def load(self, path: Path) -> None:
         state = th.load(path, weights_only=False)

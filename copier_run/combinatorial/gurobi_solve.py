@@ -9,6 +9,7 @@ with a line.
 
 from __future__ import annotations
 
+import signal
 import tempfile
 import time
 from pathlib import Path
@@ -17,6 +18,7 @@ from pyscipopt import Model
 
 from copier_run.combinatorial.experiment import DoesNotFit
 from copier_run.combinatorial.nodesel import SolveResult
+from copier_run.interrupt import Interrupted
 
 
 def solve(model: Model, node_budget: int, seed: int, name: str) -> SolveResult:
@@ -35,6 +37,8 @@ def solve(model: Model, node_budget: int, seed: int, name: str) -> SolveResult:
                 if exc.errno == getattr(gp.GRB.Error, "SIZE_LIMIT_EXCEEDED", 10010):
                     raise DoesNotFit(f"{name}: {g.NumVars} columns x {g.NumConstrs} rows exceed the gurobipy licence") from None
                 raise
+            if g.Status == gp.GRB.INTERRUPTED:  # Gurobi caught Ctrl-C: its incumbent is no result
+                raise Interrupted(signal.SIGINT)
             found = g.SolCount > 0
             assignment = {v.VarName: v.X for v in g.getVars()} if found else None
             objective = g.ObjVal if found else None

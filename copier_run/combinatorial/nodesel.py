@@ -24,7 +24,10 @@ from typing import Callable, Sequence
 import numpy as np
 from pyscipopt import SCIP_BRANCHDIR, SCIP_LPSOLSTAT, SCIP_NODETYPE, Model, Nodesel
 
+from copier_run.interrupt import Interrupted
+
 from .ranknet import RankNet, RankNetConfig
+from .solving import optimize
 
 # One line per feature.  "root bound" = |SCIP's root lower bound| (at least 1e-4), the
 # transformed (minimisation) space throughout.  Branching features use the first bound
@@ -191,6 +194,8 @@ class RankedNodesel(Nodesel):
             return 0
 
     def _fail(self, exc: BaseException) -> None:
+        # Any exception, Interrupted included (a SIGTERM handler that raises when SCIP calls back):
+        # it cannot get out through SCIP, so it is kept, the solve stopped, and it is raised after.
         if self.error is None:
             self.error = exc
         try:
@@ -403,6 +408,7 @@ def solve_with_selector(
     selector None = SCIP's default node selection (the baseline).  Silences SCIP, sets
     randomization/randomseedshift = seed, registers the selector above all built-in ones, and
     re-raises (with its original traceback) any exception caught inside its callbacks.
+    A solve stopped by SIGINT or SIGTERM raises Interrupted: its truncated solution is never a result.
     """
     model.setParam("display/verblevel", 0)
     model.setParam("randomization/randomseedshift", int(seed))
@@ -411,12 +417,15 @@ def solve_with_selector(
     if selector is not None:
         model.includeNodesel(selector, "ranked", "learned node ranking", STD_PRIORITY, MEMSAVE_PRIORITY)
     start = time.perf_counter()
-    model.optimize()
+    signum = optimize(model)
     seconds = time.perf_counter() - start
-    if selector is not None and selector.error is not None:
+    if selector is not None and selector.error is not None:  # first: its interruptSolve is no signal
         exc = selector.error
-        exc.add_note("(raised inside a RankedNodesel callback during SCIP's solve; the solve was interrupted)")
+        if not isinstance(exc, Interrupted):  # a stop, not a bug in a callback
+            exc.add_note("(raised inside a RankedNodesel callback during SCIP's solve; the solve was interrupted)")
         raise exc
+    if signum is not None:
+        raise Interrupted(signum)
     assignment, objective = None, None
     if model.getNSols() > 0:
         sol = model.getBestSol()
