@@ -102,7 +102,6 @@ class MvcEnvConfig:
     best_time_limit: float = 120.0  # SCIP seconds per test graph for its best-known objective
     label_jobs: int = 2  # labelling processes at once (one single-threaded SCIP each)
     data_dir: str = "data/mvc"  # the graph and label cache (plain files)
-    lam: float = 1.0  # weight of the demonstrations' loss (top-level ``lam`` refers to it)
 
 
 @dataclass
@@ -135,7 +134,6 @@ class PathEnvConfig:
     best_time_limit: float = 20.0  # SCIP CPU seconds on the MILP per test map: its best-known cost
     label_jobs: int = 2
     data_dir: str = "data/path_planning"
-    lam: float = 1.0  # unused by the IL views (kept so that the top-level lam resolves)
 
 
 @dataclass
@@ -155,7 +153,7 @@ class S2VConfig:
     demo_c: float = 0.2  # demonstration weight c / (1 + k * decay) in round k
     demo_decay: float = 0.05
     steps_per_round: int = 2000  # DQN steps per co-training round
-    bc_epochs: int = 20  # behaviour-cloning pretraining on the labelled covers
+    bc_steps: int = 20  # gradient steps of behaviour cloning on the labelled covers (round 0)
 
 
 @dataclass
@@ -323,8 +321,10 @@ ENV_SCHEMAS = {Family.control.value: EnvConfig, Family.mvc.value: MvcEnvConfig,
                Family.path_planning.value: PathEnvConfig}
 #: top-level keys and groups that belong to one family only (refused in the others)
 FAMILY_KEYS = {
-    Family.control.value: ("views", "learner", "learner_a", "learner_b", "lam_schedule", "lam_final", "total_timesteps",
-                           "eval_episodes", "eval_every", "diagnostics", "exchange.mode",
+    # lam weighs the control families' auxiliary loss; the combinatorial ones weigh their
+    # demonstrations by graph_learner.demo_c (MVC) and have no exchange modes (plan.check_family_keys)
+    Family.control.value: ("views", "learner", "learner_a", "learner_b", "lam", "lam_schedule", "lam_final",
+                           "total_timesteps", "eval_episodes", "eval_every", "diagnostics", "exchange.mode",
                            "exchange.loss", "logger"),
     Family.mvc.value: ("graph_learner", "ilp_learner", "exchange.to"),
     Family.path_planning.value: ("milp_learner", "qcqp_learner", "exchange.to"),

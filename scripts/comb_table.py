@@ -2,7 +2,8 @@
 
 ``--family mvc`` (Figure 5, test graphs) or ``--family path_planning`` (the path-planning figure,
 test maps). Reads ``<results>/<family>/<scale>/<method>/seed_<n>.csv``
-(``copier_run.combinatorial.experiment``), keeps runs whose JSON says complete, and for every test
+(``copier_run.combinatorial.experiment``), refuses any run that is not complete or whose records
+do not hold (``copier_run.combinatorial.verify``: one line per run naming the file, exit 1), and for every test
 instance i of seed n computes (obj(method, i) - obj(CoPiEr Final, i)) / obj(CoPiEr Final, i)
 against the copier run of the same seed; a method's cell pools its (seed, instance) values: mean,
 sample std, n, IQM with a 95% percentile bootstrap interval (the control table's ``summary``), the
@@ -14,7 +15,7 @@ or ``path.{md,csv}`` (tidy) into ``--out``; with ``--figure`` also the bar chart
 from __future__ import annotations
 
 import argparse
-import json
+import io
 import math
 import sys
 from pathlib import Path
@@ -59,17 +60,43 @@ COLUMNS = ["scale", "method", "mean", "std", "n", "iqm", "ci_low", "ci_high", "p
 
 
 def load(results: Path, family: str = "mvc") -> pd.DataFrame:
-    """Test rows of every complete run: scale, run, seed, instance, method, objective, gap."""
-    frames = []
-    for csv_path in sorted((results / family).glob("*/*/seed_*.csv")):
-        meta = csv_path.with_suffix(".json")
-        if not meta.exists() or json.loads(meta.read_text()).get("status") != "complete":
+    """Test rows of every run: scale, run, seed, instance, method, objective, gap.
+
+    Every run must be complete and its records must hold (``copier_run.combinatorial.verify``, the
+    check a rerun of the run makes): every solution file passes its checker and the CSV is the one
+    its solution files give. Anything else is printed, one line per run naming the file and what is
+    wrong, and nothing is tabled (exit 1): a table is never built from damage, nor from fewer runs
+    than there are."""
+    from copier_run.combinatorial import verify
+    from copier_run.errors import DamagedError
+
+    frames, errors, cache = [], [], {}
+    stems = sorted({p.with_suffix("") for pattern in ("*/*/seed_*.csv", "*/*/seed_*.json") for p in (results / family).glob(pattern)})
+    for stem in stems:
+        csv_path, meta_path = stem.with_suffix(".csv"), stem.with_suffix(".json")
+        try:
+            plan, meta = verify.load_plan(stem, root=results.parent)
+            if meta.get("status") != "complete":
+                raise DamagedError(f"{csv_path}: partial run: {meta_path.name} has status {meta.get('status')!r}, not 'complete'")
+            v = verify.check(plan, meta, cache)
+        except DamagedError as exc:
+            errors.append(str(exc))
             continue
-        d = pd.read_csv(csv_path)
+        if v.missing:
+            errors.append(f"{v.missing[0]}: missing; rerun the run to solve that test instance again")
+            continue
+        if v.problem:
+            errors.append(f"{csv_path}: {v.problem}; rerun the run to rebuild it from its solution files")
+            continue
+        d = pd.read_csv(io.StringIO(v.text))  # the CSV's own text: checked equal to it
         d = d[d["split"] == "test"].rename(columns={INSTANCE[family]: "instance"})
         d["scale"], d["run"] = csv_path.parent.parent.name, csv_path.parent.name
         d["seed"] = int(csv_path.stem.split("_")[1])
         frames.append(d)
+    if errors:
+        for line in errors:
+            print(f"comb_table: error: {line}", file=sys.stderr)
+        raise SystemExit(1)
     if not frames:
         raise SystemExit(f"comb_table: no complete {family} runs under {results / family}")
     return pd.concat(frames, ignore_index=True)

@@ -15,7 +15,7 @@ from test_cli import ok, run_cli
 #: a run of a few seconds: 2 labelled, 2 unlabelled (one round), 1 validation, 3 test graphs
 TINY_MVC = ["env=mvc", "experiment=mvc_smoke", "env.rounds=1",
             "env.sizes={labelled: 2, unlabelled: 2, validation: 1, test: 3}",
-            "graph_learner.steps_per_round=30", "graph_learner.bc_epochs=5", "quiet=true"]
+            "graph_learner.steps_per_round=30", "graph_learner.bc_steps=5", "quiet=true"]
 
 
 @pytest.mark.parametrize("args,start", [
@@ -49,9 +49,10 @@ def edges_of(path: Path) -> list[tuple[int, int]]:
 
 
 @pytest.fixture(scope="module")
-def mvc_run(tmp_path_factory):
-    base = tmp_path_factory.mktemp("mvc")
-    r = ok(run_cli(base, *TINY_MVC, f"env.data_dir={base / 'data'}"))
+def mvc_run(shared_runs):
+    """TINY_MVC complete, made once per session (conftest.py): tests copy it before changing it."""
+    r = shared_runs.get("mvc-tiny")
+    base = r.cwd
     return r, base / "res" / "mvc" / "20-40" / "copier" / "seed_0", base / "data" / "20-40" / "instances_0"
 
 
@@ -91,15 +92,19 @@ def test_csv_rows_final_is_the_better_view_and_gaps(mvc_run):
 
 
 def test_rerun_skips_and_a_lost_csv_is_rebuilt_from_the_solutions(mvc_run, tmp_path):
-    r, stem, data = mvc_run
-    again = ok(run_cli(r.cwd, *[a for a in TINY_MVC if a != "quiet=true"], f"env.data_dir={data.parent.parent}"))
+    import shutil
+
+    r, shared_stem, data = mvc_run
+    shutil.copytree(r.res, tmp_path / "res")  # the shared run stays as it is
+    stem = tmp_path / "res" / "mvc" / "20-40" / "copier" / "seed_0"
+    again = ok(run_cli(tmp_path, *[a for a in TINY_MVC if a != "quiet=true"], f"env.data_dir={data.parent.parent}"))
     assert "complete:" in again.stdout
     before = stem.with_suffix(".csv").read_text()
     stem.with_suffix(".csv").unlink()
     meta = json.loads(stem.with_suffix(".json").read_text())
     meta["status"] = "running"  # as a kill leaves it
     stem.with_suffix(".json").write_text(json.dumps(meta))
-    ok(run_cli(r.cwd, *TINY_MVC, f"env.data_dir={data.parent.parent}"))
+    ok(run_cli(tmp_path, *TINY_MVC, f"env.data_dir={data.parent.parent}"))
     assert stem.with_suffix(".csv").read_text() == before
 
 
@@ -119,7 +124,7 @@ def test_a_tampered_solution_is_refused_not_counted(mvc_run, tmp_path):
     meta["status"] = "running"
     mine.with_suffix(".json").write_text(json.dumps(meta))
     bad = run_cli(tmp_path, *TINY_MVC, f"env.data_dir={data.parent.parent}", res=res)
-    assert bad.returncode == 2 and "Traceback" not in bad.output, bad.describe()
+    assert bad.returncode == 1 and "Traceback" not in bad.output, bad.describe()
     (line,) = bad.stderr.strip().splitlines()
     assert str(p) in line and "never counted" in line
 

@@ -62,9 +62,10 @@ def clearance(p, rect) -> float:
 
 
 @pytest.fixture(scope="module")
-def path_run(tmp_path_factory):
-    base = tmp_path_factory.mktemp("path")
-    r = ok(run_cli(base, *TINY_PATH, f"env.data_dir={base / 'data'}"))
+def path_run(shared_runs):
+    """TINY_PATH complete, made once per session (conftest.py): tests copy it before changing it."""
+    r = shared_runs.get("path-tiny")
+    base = r.cwd
     return r, base / "res" / "path_planning" / "smoke_n8" / "copier" / "seed_0", base / "data" / "smoke" / "instances_0"
 
 
@@ -126,15 +127,20 @@ def test_lost_csv_is_rebuilt_from_the_solutions_and_a_tampered_path_is_refused(p
     p.write_text(json.dumps(d))
     mine.with_suffix(".json").write_text(json.dumps(meta))
     bad = run_cli(tmp_path, *args, res=res)
-    assert bad.returncode == 2 and "Traceback" not in bad.output, bad.describe()
+    assert bad.returncode == 1 and "Traceback" not in bad.output, bad.describe()
     (line,) = bad.stderr.strip().splitlines()
     assert str(p) in line and "never counted" in line
 
 
 def test_table_counts_maps_without_a_feasible_path_beside_the_mean(tmp_path):
-    """comb_table on hand-made CSVs: a NaN objective is counted, never averaged."""
+    """comb_table's arithmetic on hand-made rows: a NaN objective is counted, never averaged. The
+    script itself refuses hand-made CSVs (no solution files or config beside them: no run's records)."""
+    import importlib.util
+    import io
     import subprocess
     import sys
+
+    import pandas as pd
 
     root = tmp_path / "res" / "path_planning" / "code_n20"
     cols = "round,split,map,method,objective,nodes,seconds,gap,crossings\n"
@@ -144,14 +150,22 @@ def test_table_counts_maps_without_a_feasible_path_beside_the_mean(tmp_path):
         (root / run).mkdir(parents=True)
         (root / run / "seed_0.csv").write_text(cols + "\n".join(lines) + "\n")
         (root / run / "seed_0.json").write_text(json.dumps({"status": "complete"}))
+    script = Path(CONFIGS).parent / "scripts" / "comb_table.py"
     out = tmp_path / "tables"
-    p = subprocess.run([sys.executable, str(Path(CONFIGS).parent / "scripts" / "comb_table.py"), "--family",
-                        "path_planning", "--results", str(tmp_path / "res"), "--out", str(out)],
-                       capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0, p.stderr
-    import pandas as pd
-
-    t = pd.read_csv(out / "path.csv").set_index("method")
+    p = subprocess.run([sys.executable, str(script), "--family", "path_planning", "--results", str(tmp_path / "res"),
+                        "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and not out.exists(), p.stderr
+    assert p.stderr.splitlines()[0] == (f"comb_table: error: {root / 'copier' / 'seed_0.yaml'}: missing beside seed_0.csv; "
+                                        "these are not a run's records")
+    spec = importlib.util.spec_from_file_location("comb_table_hand_made", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    frames = []
+    for run, lines in runs.items():
+        d = pd.read_csv(io.StringIO(cols + "\n".join(lines) + "\n")).rename(columns={"map": "instance"})
+        d["scale"], d["run"], d["seed"] = "code_n20", run, 0
+        frames.append(d)
+    t = pd.DataFrame(mod.compute(pd.concat(frames, ignore_index=True), "path_planning")).set_index("method")
     # SCIP: (3 - 2) / 2 = 0.5 on m0, no path on m1
     assert t.loc["SCIP on the MILP (same node budget)", "mean"] == pytest.approx(0.5)
     assert t.loc["SCIP on the MILP (same node budget)", "n"] == 1

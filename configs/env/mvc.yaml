@@ -11,4 +11,3 @@ node_budget: 100        # the original code: 100, 200, 300, 400 nodes for the fo
 rounds: 4
 label_time_limit: 60    # SCIP seconds per labelled graph (the paper: Gurobi for an hour)
 best_time_limit: 120    # SCIP seconds per test graph: the best-known objective of the primal gap
-lam: 1.0

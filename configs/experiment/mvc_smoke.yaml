@@ -10,7 +10,7 @@ env:
   best_time_limit: 10
 graph_learner:
   steps_per_round: 200
-  bc_epochs: 20
+  bc_steps: 20
   eps_steps: 400
   target_every: 100
 ilp_learner:

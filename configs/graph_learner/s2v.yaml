@@ -12,4 +12,4 @@ margin: 0.8
 demo_c: 0.2
 demo_decay: 0.05
 steps_per_round: 2000
-bc_epochs: 20
+bc_steps: 20            # gradient steps of behaviour cloning on the labelled covers (round 0)

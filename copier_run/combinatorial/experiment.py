@@ -24,14 +24,16 @@ is rewritten whole (atomically) from the solutions after each round.
 from __future__ import annotations
 
 import csv
+import errno
 import fcntl
 import io
 import json
 import math
 import os
 import shutil
+import signal
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
@@ -43,7 +45,8 @@ from omegaconf import OmegaConf
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial.cotrain import Result, cotrain_round
 from copier_run.config import RUNTIME_KEYS
-from copier_run.errors import ConfigError, RunError
+from copier_run.errors import ConfigError, DamagedError, RunError
+from copier_run.interrupt import Interrupted, Signals
 from copier_run.records import _atomic_write, diff_configs, metadata_dict, write_json, write_text
 from copier_run.runlock import RunLock, RunLocked
 
@@ -155,8 +158,11 @@ def solve_or_load(plan: CombPlan, rnd: int, method: str, inst, solve) -> Result:
     if path.exists():
         try:
             return plan.problem.read_solution(plan, path, inst, method)
-        except (ValueError, KeyError, TypeError) as exc:
-            raise RunError(f"{path}: {exc}; an invalid solution is never counted: delete it or use overwrite=true") from None
+        except (ValueError, KeyError, TypeError, AttributeError, OSError) as exc:
+            from copier_run.combinatorial.verify import invalid_solution
+
+            # deleting it lets the rerun solve it again only while its round's views have not learned from it
+            raise invalid_solution(path, exc, resolvable=rnd > last_round(plan)) from None
     r = solve()
     r = replace(r, seconds=round(r.seconds, 4))  # as the file keeps it: rebuilt rows come out the same
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -202,6 +208,7 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
     stem = plan.stem
     meta_path, cfg_path, csv_path = stem.with_suffix(".json"), stem.with_suffix(".yaml"), stem.with_suffix(".csv")
     resolved = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
+    resolved.pop("lam", None)  # the control families' weight (refused here): no part of this run's record
     comparable = {k: v for k, v in resolved.items() if k not in RUNTIME_KEYS}
     lock = RunLock(stem.with_suffix(".lock"))
     holder = lock.held_elsewhere()
@@ -215,10 +222,9 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
         diffs = diff_configs({k: v for k, v in old.items() if k not in RUNTIME_KEYS}, comparable)
         if diffs:
             raise ConfigError("results_dir", cfg.results_dir, f"{csv_path} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir")
-        if meta_path.exists() and json.loads(meta_path.read_text()).get("status") == "complete":
-            if not cfg.quiet:
-                print(f"complete: {csv_path} already holds this run; skipping")
-            return "complete"
+        complete = _status(meta_path) == "complete"
+    else:
+        complete = False
     try:
         lock.acquire()
     except RunLocked as exc:
@@ -226,6 +232,10 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
     except OSError as exc:
         raise ConfigError("results_dir", cfg.results_dir, f"cannot write {stem.parent}: {exc.strerror}") from None
     try:
+        if complete and finished(plan, meta_path):
+            if not cfg.quiet:
+                print(f"complete: {csv_path} already holds this run; skipping")
+            return "complete"
         if cfg.overwrite:
             for s in (".csv", ".yaml", ".json"):
                 stem.with_suffix(s).unlink(missing_ok=True)
@@ -236,14 +246,124 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
         lock.release()
 
 
+def _status(meta_path: Path) -> str | None:
+    """The run's recorded status (None: no metadata, or unreadable: train rewrites it on resume)."""
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return meta.get("status") if isinstance(meta, dict) else None
+
+
+def finished(plan: CombPlan, meta_path: Path) -> bool:
+    """Whether a run recorded complete still is (under its lock): every solution file passes its
+    check and the CSV is the one they give (a damaged CSV is rewritten from them, with a note). A
+    missing test solution makes it unfinished (the rerun solves that instance again, with the final
+    models or the baseline, and nothing else); anything else that cannot be trusted is refused
+    (:class:`DamagedError`, one line naming the file)."""
+    from copier_run.combinatorial import verify
+
+    cfg = plan.cfg
+    say = (lambda *a: None) if cfg.quiet else (lambda *a: print("copier-run:", *a, flush=True))
+    verdict = verify.check(plan, json.loads(meta_path.read_text(encoding="utf-8")))
+    if verdict.missing:
+        names, _ = plan.problem.methods[cfg.method.value]
+        first = verdict.missing[0]
+        if names and last_round(plan) < cfg.env.rounds:  # the final models are gone too: nothing to solve with
+            raise DamagedError(f"{first}: missing, and so are the final models ({models_dir(plan, cfg.env.rounds)}); "
+                               "use overwrite=true")
+        more = f" (and {len(verdict.missing) - 1} more)" if len(verdict.missing) > 1 else ""
+        say(f"{first} is missing{more}; solving that test instance again with "
+            f"{'the final models' if names else 'the baseline'}")
+        return False
+    if verdict.problem:
+        say(f"repairing {verdict.csv}: {verdict.problem}; rebuilt from its solution files")
+        _atomic_write(verdict.csv, verdict.text)
+    return True
+
+
+class NoSpace(RunError):
+    """A full disk while a run writes its records (exit 1): the input was fine; a rerun resumes."""
+
+    exit_code = 1
+
+    def __init__(self, path):
+        super().__init__(f"no space left on device writing {path}; free some space and rerun the same command to resume")
+
+
+class _At:
+    """Where a run is, for the one line a signal or a full disk ends it with."""
+
+    def __init__(self, meta_path: Path):
+        self.meta_path = meta_path
+        self.meta: dict | None = None  # the metadata as last written
+        self.where = "while the instances are generated and labelled"
+        self.then = "resume (the labels already written are kept)"
+        self.writing: Path = meta_path  # the record being written (a write error names it)
+
+    def __call__(self, where: str, then: str) -> None:
+        self.where, self.then = where, then
+
+    def mark(self, **fields) -> None:
+        """The metadata with ``fields``, written atomically; on a full disk, the file on disk is
+        rewritten in place with them (or with the status alone) as compact JSON, shorter than the
+        indented file, so it needs no new blocks: a stopped run is not left at ``running`` if its
+        metadata can be written at all."""
+        if self.meta is None:
+            return
+        self.meta.update(fields)
+        try:
+            write_json(self.meta_path, self.meta)
+        except OSError as exc:
+            if exc.errno != errno.ENOSPC:
+                raise
+            with suppress(OSError, ValueError), open(self.meta_path, "r+", encoding="utf-8") as f:
+                old, size = json.load(f), os.fstat(f.fileno()).st_size
+                for new in ({**old, **fields}, {**old, "status": fields["status"]}):
+                    text = json.dumps(new, sort_keys=True, separators=(",", ":")) + "\n"
+                    if len(text.encode()) <= size:
+                        f.seek(0)
+                        f.write(text)
+                        f.truncate()
+                        break
+
+
 def train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolved: dict) -> str:
+    """The run, stopped cleanly by SIGINT/SIGTERM (between records, never inside one: metadata
+    ``interrupted``, with the signal and where) or by a full disk (metadata ``failed``). Either way
+    the solutions on disk are the checkpoint: the same command resumes at the instance reached."""
+    at = _At(meta_path)
+    with Signals() as signals:
+        try:
+            return _train(plan, csv_path, cfg_path, meta_path, resolved, signals, at)
+        except (Interrupted, KeyboardInterrupt) as caught:  # KeyboardInterrupt: from a labelling worker
+            exc = caught if isinstance(caught, Interrupted) else Interrupted(signal.SIGINT)
+            exc.where, exc.then = at.where, at.then
+            with signals.critical():  # a second signal waits: this record is written whole
+                at.mark(status="interrupted", interrupted=datetime.now(timezone.utc).isoformat(), signal=exc.name,
+                        where=at.where)
+                raise exc from None
+        except OSError as exc:
+            if exc.errno != errno.ENOSPC:
+                raise
+            with signals.critical():
+                at.mark(status="failed", failed=datetime.now(timezone.utc).isoformat(), error="no space left on device")
+                raise NoSpace(exc.filename or at.writing) from None
+
+
+def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolved: dict, signals: Signals,
+           at: _At) -> str:
     cfg, env, problem = plan.cfg, plan.cfg.env, plan.problem
     th.set_num_threads(cfg.torch_threads)
     t0 = time.perf_counter()
-    write_text(cfg_path, OmegaConf.to_yaml(resolved))
-    meta = {**metadata_dict(), "started": datetime.now(timezone.utc).isoformat(), "status": "running",
-            "instances": str(plan.data)}
-    write_json(meta_path, meta)
+    with signals.critical():
+        at.writing = cfg_path
+        write_text(cfg_path, OmegaConf.to_yaml(resolved))
+        at.writing = meta_path
+        meta = {**metadata_dict(), "started": datetime.now(timezone.utc).isoformat(), "status": "running",
+                "instances": str(plan.data)}
+        write_json(meta_path, meta)
+        at.meta = meta
     say = (lambda *a: None) if cfg.quiet else (lambda *a: print("copier-run:", *a, flush=True))
     say(f"instances in {plan.data}; writing {csv_path}")
     method = cfg.method.value
@@ -251,6 +371,7 @@ def train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resol
     tick = time.perf_counter()
     views = [problem.view(plan, n) for n in names]
     wants_validation = any(hasattr(v, "set_validation") for v in views)
+    at.writing = plan.data
     with shared_data(plan.data):  # the jobs of a sweep share one instance set: one writer at a time
         sets = problem.instances(plan)
         test = problem.labels(plan, "test", sets["test"])
@@ -269,13 +390,26 @@ def train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resol
         if hasattr(v, "set_validation") and validation:
             v.set_validation([(inst, r.solution) for inst, r in validation])
     if done < 0 and views:  # round 0: pretraining on the labelled solutions
+        at("in round 0 (pretraining on the labelled instances)", "pretrain again")
         for v in views:
             v.pretrain([(inst, r.solution) for inst, r in labelled])
-        save_models(plan, 0, views)
+        with signals.critical():
+            at.writing = models_dir(plan, 0)
+            save_models(plan, 0, views)
         done = 0
         say(f"round 0 (pretraining on the labelled instances) done ({time.perf_counter() - t0:.0f} s)")
     unlabelled = sets["unlabelled"]
     batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled else [[]] * env.rounds
+
+    def solve(rnd: int, method: str, inst, how, last: bool = False) -> Result:
+        at(f"in round {rnd} at instance {inst.name}" if rnd <= env.rounds else f"in the test solves at instance {inst.name}",
+           "resume at that instance")
+        at.writing = solution_path(plan, rnd, method, inst.name)
+        r = solve_or_load(plan, rnd, method, inst, how)
+        if last and rnd <= env.rounds:  # the round's views learn next, from the solutions on disk
+            at(f"in round {rnd} while the views learn", f"learn round {rnd} again from its solutions")
+        return r
+
     for rnd in range(1, env.rounds + 1):
         batch = batches[rnd - 1]
         if rnd <= done:  # rows of finished rounds come back from their solutions on disk
@@ -285,19 +419,24 @@ def train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resol
                     rows.append(problem.row(solve_or_load(plan, rnd, v.name, inst, missing), rnd, "unlabelled", {}))
             continue
         if views:
-            solve = lambda v, inst, r=rnd: solve_or_load(plan, r, v.name, inst, lambda: v.solve(inst))  # noqa: E731
-            results = cotrain_round(views, batch, rnd, solve, to=cfg.exchange.to.value, teach=teach)
+            last = (batch[-1].name, views[-1].name) if batch else None
+            results = cotrain_round(views, batch, rnd, lambda v, inst, r=rnd: solve(
+                r, v.name, inst, lambda: v.solve(inst), (inst.name, v.name) == last), to=cfg.exchange.to.value, teach=teach)
             rows += [problem.row(r, rnd, "unlabelled", {}) for r in results]
-            save_models(plan, rnd, views)
-        write_csv(csv_path, problem.columns, rows)
+            with signals.critical():
+                at.writing = models_dir(plan, rnd)
+                save_models(plan, rnd, views)
+        with signals.critical():
+            at.writing = csv_path
+            write_csv(csv_path, problem.columns, rows)
         say(f"round {rnd}/{env.rounds} done ({time.perf_counter() - t0:.0f} s)")
     final_round = env.rounds + 1  # the test evaluation's solutions live in their own round folder
     test_results = []
     for inst, _ in test:
-        per = [solve_or_load(plan, final_round, v.name, inst, lambda v=v, inst=inst: v.solve(inst)) for v in views]
+        per = [solve(final_round, v.name, inst, lambda v=v, inst=inst: v.solve(inst)) for v in views]
         if not views:
             try:
-                per.append(solve_or_load(plan, final_round, method, inst, lambda inst=inst: problem.baseline(plan, inst)))
+                per.append(solve(final_round, method, inst, lambda inst=inst: problem.baseline(plan, inst)))
             except DoesNotFit as exc:
                 meta.setdefault("skipped", []).append(str(exc))
                 say(f"skipped: {exc}")
@@ -308,13 +447,16 @@ def train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resol
                 test_results.append(Result(inst.name, "final", top.objective, top.solution, sum(r.nodes for r in per),
                                            round(sum(r.seconds for r in per), 4), top.extra))
     rows += [problem.row(r, final_round, "test", best) for r in test_results]
-    write_csv(csv_path, problem.columns, rows)
     wall = time.perf_counter() - t0
-    meta.update(status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 2))
-    write_json(meta_path, meta)
+    with signals.critical():
+        at.writing = csv_path
+        write_csv(csv_path, problem.columns, rows)
+        at.writing = meta_path
+        meta.update(status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 2))
+        write_json(meta_path, meta)
     say(f"done in {wall:.1f} s; results in {csv_path}")
     return "done"
 
 
 def _missing(rnd: int, inst, view) -> Result:
-    raise RunError(f"round {rnd} finished but its solution of {inst.name} by {view.name} is missing; use overwrite=true")
+    raise DamagedError(f"round {rnd} finished but its solution of {inst.name} by {view.name} is missing; use overwrite=true")

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import os
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -44,6 +45,11 @@ PAPER_ROUNDS = 4
 class InstanceSetMismatch(ValueError):
     """A root folder holds an instance set made with other settings (seed, sizes, suffix, tag)
     or with files that the settings do not produce."""
+
+
+class DamagedInstance(ValueError):
+    """A cached file (the manifest, an instance) that is not what its writer writes: the message
+    names the file and the defect; deleting the file makes the cache generate it again."""
 
 
 @dataclass(frozen=True)
@@ -128,15 +134,8 @@ def make_instance_set(
     root = Path(root)
     expected = _expected_manifest(seed, sizes, suffix, tag)
     manifest_path = root / MANIFEST
-    if manifest_path.exists():
-        found = json.loads(manifest_path.read_text())
-        if found != expected:
-            diff = [k for k in expected if found.get(k) != expected[k]] or ["keys"]
-            detail = "; ".join(f"{k}: found {found.get(k)!r}, asked {expected.get(k)!r}"
-                               for k in diff if k != "names") or "names differ"
-            raise InstanceSetMismatch(f"{manifest_path}: made with other settings ({detail}); "
-                                      f"use another root folder")
-    else:
+    present_of = cached_instances(root, sizes, suffix, seed, tag)
+    if not manifest_path.exists():
         root.mkdir(parents=True, exist_ok=True)
         atomic_write_text(manifest_path, json.dumps(expected, indent=1) + "\n")
 
@@ -145,13 +144,7 @@ def make_instance_set(
         folder = root / split
         folder.mkdir(exist_ok=True)
         names = expected["names"][split]
-        present = {p.name for p in folder.iterdir() if p.name.endswith(suffix) and not p.name.startswith(".")}
-        unexpected = sorted(present - {n + suffix for n in names})
-        if unexpected:
-            raise InstanceSetMismatch(
-                f"{folder}: instance files the settings do not produce: {', '.join(unexpected[:5])}"
-                f"{' ...' if len(unexpected) > 5 else ''} (sizes={asdict(sizes)})"
-            )
+        present = {p.name for _, p in present_of[split]}
         paths = []
         for i, name in enumerate(names):
             path = folder / (name + suffix)
@@ -162,6 +155,79 @@ def make_instance_set(
             paths.append(path)
         out[split] = paths
     return out
+
+
+def cached_instances(root: str | os.PathLike, sizes: SplitSizes, suffix: str, seed: int,
+                     tag: str = "") -> dict[str, list[tuple[int, Path]]]:
+    """{split: [(index, path)]} of the instance files already under `root`, reading nothing but
+    the manifest and the folder listings (so a run can check its cache before it writes anything).
+
+    Raises DamagedInstance if the manifest is not the JSON object `make_instance_set` writes,
+    InstanceSetMismatch if other settings made it or a file is one the settings do not produce.
+    """
+    root = Path(root)
+    expected = _expected_manifest(int(seed), sizes, suffix, tag)
+    manifest_path = root / MANIFEST
+    if manifest_path.exists():
+        try:
+            found = json.loads(manifest_path.read_text())
+        except (ValueError, UnicodeDecodeError) as exc:  # an atomic write never leaves this: damage
+            raise DamagedInstance(f"{manifest_path}: is not JSON ({exc})") from None
+        if not isinstance(found, dict):
+            raise DamagedInstance(f"{manifest_path}: is not a JSON object (found {type(found).__name__})")
+        if found != expected:
+            diff = [k for k in expected if found.get(k) != expected[k]] or ["keys"]
+            detail = "; ".join(f"{k}: found {found.get(k)!r}, asked {expected.get(k)!r}"
+                               for k in diff if k != "names") or "names differ"
+            raise InstanceSetMismatch(f"{manifest_path}: made with other settings ({detail}); "
+                                      f"use another root folder")
+    out: dict[str, list[tuple[int, Path]]] = {}
+    for split in SPLITS:
+        folder = root / split
+        names = expected["names"][split]
+        present = ({p.name for p in folder.iterdir() if p.name.endswith(suffix) and not p.name.startswith(".")}
+                   if folder.is_dir() else set())
+        unexpected = sorted(present - {n + suffix for n in names})
+        if unexpected:
+            raise InstanceSetMismatch(
+                f"{folder}: instance files the settings do not produce: {', '.join(unexpected[:5])}"
+                f"{' ...' if len(unexpected) > 5 else ''} (sizes={asdict(sizes)})"
+            )
+        out[split] = [(i, folder / (n + suffix)) for i, n in enumerate(names) if n + suffix in present]
+    return out
+
+
+@contextmanager
+def as_run_errors(data_dir: str):
+    """Cache errors as a run reports them (one line each): a cache made with other settings is a
+    config error (exit 2), a damaged manifest is damaged state (exit 1)."""
+    from copier_run.errors import ConfigError
+
+    try:
+        yield
+    except InstanceSetMismatch as exc:
+        raise ConfigError("env.data_dir", data_dir, str(exc)) from None
+    except DamagedInstance as exc:
+        raise damaged(exc) from None
+
+
+def damaged(exc: Exception, then: str = "regenerated"):
+    """The DamagedError of a cached file whose reader refused it (the reader's message names the file)."""
+    from copier_run.errors import DamagedError
+
+    return DamagedError(f"{exc}; delete it so it is {then}")
+
+
+def stamp(paths) -> tuple:
+    """What changes when any of `paths` is written: (path, size, mtime) of each that exists."""
+    out = []
+    for p in paths:
+        try:
+            st = os.stat(p)
+        except FileNotFoundError:
+            continue
+        out.append((str(p), st.st_size, st.st_mtime_ns))
+    return tuple(out)
 
 
 def unlabelled_batches(paths: Sequence[Path], rounds: int = PAPER_ROUNDS) -> list[list[Path]]:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -29,7 +30,10 @@ import networkx as nx
 import numpy as np
 from pyscipopt import Model, quicksum
 
+from copier_run.interrupt import Interrupted
+
 from .instances import SplitSizes, atomic_write_text, make_instance_set
+from .solving import optimize
 
 # Vertex-count ranges per scale, [lo, hi] inclusive (the paper's four scales).
 #: the paper's four scales, and a small one for experiment=mvc_smoke (not a scale of the paper)
@@ -49,11 +53,22 @@ class InvalidSolution(ValueError):
 # ---------------------------------------------------------------- graphs and files
 
 
-def make_graph(rng_seed: int, lo: int, hi: int, p: float = EDGE_PROB) -> nx.Graph:
-    """G(n, p) with n uniform in [lo, hi] (inclusive); n and the graph's seed come from rng_seed."""
+def _draws(rng_seed: int, lo: int, hi: int) -> tuple[int, int]:
+    """(n, networkx's seed) of the graph of `rng_seed`, in the order make_graph draws them."""
     rng = np.random.default_rng(rng_seed)
     n = int(rng.integers(lo, hi + 1))
-    return nx.erdos_renyi_graph(n, p, seed=int(rng.integers(2**63)))
+    return n, int(rng.integers(2**63))
+
+
+def make_graph(rng_seed: int, lo: int, hi: int, p: float = EDGE_PROB) -> nx.Graph:
+    """G(n, p) with n uniform in [lo, hi] (inclusive); n and the graph's seed come from rng_seed."""
+    n, nx_seed = _draws(rng_seed, lo, hi)
+    return nx.erdos_renyi_graph(n, p, seed=nx_seed)
+
+
+def graph_order(rng_seed: int, lo: int, hi: int) -> int:
+    """The number of vertices make_graph draws for `rng_seed`: a graph file's vertices are below it."""
+    return _draws(rng_seed, lo, hi)[0]
 
 
 def write_graph(G: nx.Graph, path: str | os.PathLike) -> None:
@@ -61,10 +76,39 @@ def write_graph(G: nx.Graph, path: str | os.PathLike) -> None:
     nx.write_edgelist(G, path, data=False)
 
 
-def read_graph(path: str | os.PathLike) -> nx.Graph:
-    """Read an edgelist written by `write_graph`; G.graph['name'] is the file name without suffix."""
+#: one line of what write_graph writes: two vertex numbers (9 digits at most: they fit any integer type)
+_EDGE = r"[ \t]*\d{1,9}[ \t]+\d{1,9}[ \t]*"
+#: a whole file of them, checked in C; the loop that names a bad line runs only on a damaged file
+_EDGELIST = re.compile(rf"(?:{_EDGE}\n)*(?:{_EDGE})?")
+
+
+def read_graph(path: str | os.PathLike, n: int | None = None) -> nx.Graph:
+    """Read an edgelist written by `write_graph`; G.graph['name'] is the file name without suffix.
+
+    Every line must be two vertex numbers of two different vertices, below `n` when it is given
+    (the count the graph was drawn with: `graph_order`); otherwise ValueError naming the file and
+    the line. The graph is built as ``nx.read_edgelist(path, nodetype=int)`` builds it (edges in
+    file order), so its vertex order is the one the views have always seen.
+    """
     path = Path(path)
-    G = nx.read_edgelist(path, nodetype=int)
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: is not an edgelist (not text)") from None
+    if not _EDGELIST.fullmatch(text):
+        k, line = next((k, ln) for k, ln in enumerate(text.split("\n"), 1) if not re.fullmatch(_EDGE, ln))
+        raise ValueError(f"{path}: line {k} is not two vertex numbers: {line[:60]!r}")
+    edges = np.array(text.split(), dtype=np.int64).reshape(-1, 2)  # row k is line k + 1
+    loops = np.flatnonzero(edges[:, 0] == edges[:, 1])
+    if loops.size:
+        k = int(loops[0])
+        raise ValueError(f"{path}: line {k + 1} joins vertex {edges[k, 0]} to itself")
+    if n is not None and edges.size and edges.max() >= n:
+        k = int(np.flatnonzero((edges >= n).any(axis=1))[0])
+        raise ValueError(f"{path}: line {k + 1} ({edges[k, 0]} {edges[k, 1]}) names a vertex the graph does not "
+                         f"have (it was drawn with {n} vertices, 0 to {n - 1})")
+    G = nx.Graph()
+    G.add_edges_from(map(tuple, edges.tolist()))
     G.graph["name"] = _graph_name(path)
     return G
 
@@ -81,12 +125,16 @@ def make_mvc_instances(root: str | os.PathLike, scale: str, seed: int,
     if scale not in SCALES:
         raise ValueError(f"scale={scale!r}: must be one of {', '.join(SCALES)}")
     lo, hi = SCALES[scale]
-    return make_instance_set(
-        root, sizes, lambda s: make_graph(s, lo, hi), write_graph, SUFFIX, seed,
-        tag=f"mvc erdos_renyi p={EDGE_PROB} n=[{lo},{hi}]",
-    )
+    return make_instance_set(root, sizes, lambda s: make_graph(s, lo, hi), write_graph, SUFFIX, seed,
+                             tag=instance_tag(scale))
+
+
+def instance_tag(scale: str) -> str:
+    """The generator of a scale's graphs, as the instance set's manifest records it."""
     # networkx's version is not in the tag: files once written are the instances, and an
     # upgrade should not orphan their labels (only a regenerated missing file could differ).
+    lo, hi = SCALES[scale]
+    return f"mvc erdos_renyi p={EDGE_PROB} n=[{lo},{hi}]"
 
 
 # ---------------------------------------------------------------- checking
@@ -188,7 +236,8 @@ class Solution:
 def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | None = None,
                seed: int = 0) -> Solution:
     """Solve the ILP with SCIP's default settings (default node selection) under an optional
-    node budget (limits/nodes) and time limit (limits/time, seconds)."""
+    node budget (limits/nodes) and time limit (limits/time, seconds). Raises Interrupted when
+    SIGINT or SIGTERM stopped the solve."""
     m, x = build_ilp(G, seed=seed)
     if node_limit is not None:
         if isinstance(node_limit, bool) or not isinstance(node_limit, int) or node_limit < 1:
@@ -201,7 +250,9 @@ def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | N
         m.setParam("limits/time", float(time_limit))
         # CPU seconds, not wall seconds: a label then depends less on what else the machine runs
         m.setParam("timing/clocktype", 1)
-    m.optimize()
+    signum = optimize(m)
+    if signum is not None:  # stopped by SIGINT/SIGTERM: a truncated cover is never a label or a result
+        raise Interrupted(signum)
     status, nodes, seconds = m.getStatus(), m.getNNodes(), m.getSolvingTime()
     if m.getNSols() == 0:
         return Solution(None, None, nodes, seconds, math.inf, status)
@@ -269,7 +320,7 @@ def label_is_current(path: str | os.PathLike, time_limit: float) -> bool:
         return False
     try:
         return float(json.loads(path.read_text()).get("time_limit")) == float(time_limit)
-    except (ValueError, TypeError):  # unreadable: read_label names the defect when it is read
+    except (ValueError, TypeError, AttributeError):  # unreadable: read_label names the defect when it is read
         return True
 
 
@@ -277,7 +328,12 @@ def read_label(path: str | os.PathLike, G: nx.Graph | None = None) -> dict:
     """Read a label file and re-check its cover against its graph (read from beside the label
     unless G is given). Raises InvalidSolution if the cover or objective is wrong."""
     path = Path(path)
-    record = json.loads(path.read_text())
+    try:
+        record = json.loads(path.read_bytes().decode("utf-8", errors="replace"))
+    except ValueError as exc:
+        raise InvalidSolution(f"{path}: is not JSON ({exc})") from None
+    if not isinstance(record, dict):
+        raise InvalidSolution(f"{path}: is not a JSON object (found {type(record).__name__})")
     if G is None:
         G = read_graph(path.with_name(str(record.get("graph")) + SUFFIX))
     return _checked_record(path, record, G)

@@ -42,25 +42,83 @@ def make_mvc_plan(cfg) -> CombPlan:
     if not 1 <= env.node_budget <= 10**7:
         raise ConfigError("env.node_budget", env.node_budget, "must lie in [1, 10000000]")
     check_common(cfg, "graph")
-    if not 0 < env.edge_p <= 1:
-        raise ConfigError("env.edge_p", env.edge_p, "must lie in (0, 1]")
-    if not math.isfinite(cfg.lam) or cfg.lam < 0:
-        raise ConfigError("lam", cfg.lam, "must be a finite number >= 0")
+    if env.edge_p != mvc.EDGE_PROB:  # the generator draws at the paper's p; another value would be ignored
+        raise ConfigError("env.edge_p", env.edge_p, f"the graphs are drawn at p = {mvc.EDGE_PROB} (the paper's); "
+                                                    "no other edge probability is implemented")
     gl, il = cfg.graph_learner, cfg.ilp_learner
     if gl is None or il is None:
         raise ConfigError("graph_learner" if gl is None else "ilp_learner", None, "env=mvc needs both learners")
-    for key, lo, hi in (("embed_dim", 1, 4096), ("rounds", 1, 50), ("batch_size", 1, 10**6), ("n_step", 1, 1000),
-                        ("target_every", 1, 10**9), ("eps_steps", 1, 10**9), ("steps_per_round", 0, 10**9),
-                        ("bc_epochs", 0, 10**6)):
+    for key, lo, hi in S2V_INT_RANGES:
         if not lo <= gl[key] <= hi:
             raise ConfigError(f"graph_learner.{key}", gl[key], f"must lie in [{lo}, {hi}]")
-    for key in ("learning_rate", "margin", "demo_c", "demo_decay", "eps_start", "eps_end"):
-        if not math.isfinite(gl[key]) or gl[key] < 0 or (key == "learning_rate" and gl[key] == 0):
-            raise ConfigError(f"graph_learner.{key}", gl[key], "must be a finite number > 0" if key == "learning_rate" else "must be a finite number >= 0")
+    for key, lo, hi in S2V_FLOAT_RANGES:
+        if not (math.isfinite(gl[key]) and lo <= gl[key] <= hi) or (key == "learning_rate" and gl[key] == 0):
+            raise ConfigError(f"graph_learner.{key}", gl[key], f"must lie in {'(' if key == 'learning_rate' else '['}{lo:g}, {hi:g}]")
     check_ranknet("ilp_learner", il)
     stem = Path(cfg.results_dir) / "mvc" / env.scale / method / f"seed_{cfg.seed}"
     data = Path(env.data_dir) / env.scale / f"instances_{env.instance_seed}"
+    check_cache(env, data)
     return CombPlan(cfg, stem, data, MVC)
+
+
+#: graph_learner (S2V-DQN) integers: (key, lo, hi); beyond these a value is a typo
+S2V_INT_RANGES = (("embed_dim", 1, 4096), ("rounds", 1, 50), ("batch_size", 1, 10**6), ("n_step", 1, 1000),
+                  ("target_every", 1, 10**9), ("eps_steps", 1, 10**9), ("steps_per_round", 0, 10**9),
+                  ("bc_steps", 0, 10**6))
+#: graph_learner floats: epsilon is a probability; the learning rate must be > 0 (checked beside)
+S2V_FLOAT_RANGES = (("eps_start", 0.0, 1.0), ("eps_end", 0.0, 1.0), ("learning_rate", 0.0, 1.0),
+                    ("margin", 0.0, 1e6), ("demo_c", 0.0, 1e6), ("demo_decay", 0.0, 1e6))
+
+
+# ------------------------------------------------------------------------ the graph and label cache
+
+
+def split_sizes(env) -> instlib.SplitSizes:
+    return instlib.SplitSizes(env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test)
+
+
+def read_graph(env, split: str, index: int, path: Path) -> Graph:
+    """Graph `index` of `split`, its file checked against the vertex count its seed draws;
+    a damaged file is a DamagedError naming it (deleted, it is generated again)."""
+    lo, hi = mvc.SCALES[env.scale]
+    n = mvc.graph_order(instlib.instance_seed(env.instance_seed, split, index), lo, hi)
+    try:
+        G = mvc.read_graph(path, n)
+        if G.number_of_edges() == 0:  # P(G(n >= 20, 0.15) has no edge) < 1e-13: the file lost them
+            raise ValueError(f"{path}: is empty (no edge; the graph was drawn with {n} vertices)")
+    except ValueError as exc:
+        raise instlib.damaged(exc) from None
+    return Graph(path.name.removesuffix(mvc.SUFFIX), path, G)
+
+
+def check_label(path: Path, g: Graph) -> None:
+    """A label beside its graph: JSON, for this graph, a cover that checks, its objective the cover's size."""
+    try:
+        mvc.read_label(path, g.G)
+    except (ValueError, TypeError, KeyError) as exc:
+        why = str(exc)  # check_cover's faults name the graph, the others the file
+        raise instlib.damaged(why if why.startswith(str(path)) else f"{path}: {why}", "labelled again") from None
+
+
+#: caches already checked in this process, by their files' stamps (the CLI plans each job twice)
+_CHECKED: set = set()
+
+
+def check_cache(env, data: Path) -> None:
+    """The graph and label cache under `data`, as far as it exists, read and checked before a run
+    writes anything: a damaged file is one line naming it (exit 1), never a traceback mid-run."""
+    with instlib.as_run_errors(env.data_dir):
+        cached = instlib.cached_instances(data, split_sizes(env), mvc.SUFFIX, env.instance_seed,
+                                          mvc.instance_tag(env.scale))
+    files = [(split, i, p) for split, found in cached.items() for i, p in found]
+    key = (env.scale, env.instance_seed, instlib.stamp([q for _, _, p in files for q in (p, mvc.label_path(p))]))
+    if key in _CHECKED:
+        return
+    for split, i, p in files:
+        g = read_graph(env, split, i, p)
+        if mvc.label_path(p).exists():
+            check_label(mvc.label_path(p), g)
+    _CHECKED.add(key)
 
 
 # --------------------------------------------------------------------------------------- the family
@@ -92,9 +150,9 @@ class MvcProblem:
 
     def instances(self, plan: CombPlan) -> dict[str, list[Graph]]:
         env = plan.cfg.env
-        sizes = instlib.SplitSizes(env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test)
-        paths = mvc.make_mvc_instances(plan.data, env.scale, env.instance_seed, sizes)
-        return {split: [Graph.read(p) for p in ps] for split, ps in paths.items()}
+        with instlib.as_run_errors(env.data_dir):  # the plan checked the cache; as it says, if it changed since
+            paths = mvc.make_mvc_instances(plan.data, env.scale, env.instance_seed, split_sizes(env))
+        return {split: [read_graph(env, split, i, p) for i, p in enumerate(ps)] for split, ps in paths.items()}
 
     def labels(self, plan: CombPlan, split: str, graphs: list[Graph]) -> list[tuple[Graph, Result]]:
         env = plan.cfg.env
@@ -106,7 +164,7 @@ class MvcProblem:
         cfg = plan.cfg
         if name == "graph":
             gl = cfg.graph_learner
-            return GraphView(gl, cfg.seed, gl.steps_per_round, gl.bc_epochs)
+            return GraphView(gl, cfg.seed, gl.steps_per_round, gl.bc_steps)
         return IlpView(cfg.ilp_learner, cfg.seed, cfg.env.node_budget)
 
     def baseline(self, plan: CombPlan, g: Graph) -> Result:

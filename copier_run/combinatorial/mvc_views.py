@@ -80,7 +80,8 @@ class GraphView:
     def save(self, path: Path) -> None:
         # The whole learner (networks, optimisers, replay and demonstration buffers, RNG): a
         # resumed run continues exactly where the saved round ended.
-        th.save({"learner": self.learner, "graphs": self.graphs}, path)
+        with open(path, "wb") as f:  # a full disk is an OSError (ENOSPC), as in BnbView.save
+            th.save({"learner": self.learner, "graphs": self.graphs}, f)
 
     def load(self, path: Path) -> None:
         state = th.load(path, weights_only=False)

@@ -121,16 +121,41 @@ def write_map(m: dict, path: Path) -> None:
     atomic_write_text(path, json.dumps(m) + "\n")
 
 
+def _is_point(p) -> bool:
+    return (isinstance(p, list) and len(p) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in p))
+
+
 def read_map(path: str | os.PathLike) -> dict:
-    """Read a map and check its shape (raises ValueError naming the file and the defect)."""
+    """Read a map and check its shape: the object `write_map` writes, named for its file, with
+    finite [x, y] points (raises ValueError naming the file and the defect)."""
     path = Path(path)
-    m = json.loads(path.read_text())
+    text = path.read_bytes().decode("utf-8", errors="replace")
+    if not text.strip():
+        raise ValueError(f"{path}: is empty")
+    try:
+        m = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"{path}: is not JSON ({exc})") from None
+    if not isinstance(m, dict):
+        raise ValueError(f"{path}: is not a JSON object (found {type(m).__name__})")
     for key in ("name", "start", "goal", "obstacles"):
         if key not in m:
             raise ValueError(f"{path}: no {key!r} key")
+    if m["name"] != path.name.removesuffix(SUFFIX):
+        raise ValueError(f"{path}: is named {m['name']!r}, not for its file")
+    for key in ("start", "goal"):
+        if not _is_point(m[key]):
+            raise ValueError(f"{path}: {key} {m[key]!r} is not a point [x, y]")
+    if not isinstance(m["obstacles"], list):
+        raise ValueError(f"{path}: obstacles is not a list")
     for i, ob in enumerate(m["obstacles"]):
-        if len(ob) != 4 or any(len(p) != 2 for p in ob):
-            raise ValueError(f"{path}: obstacle {i} is not 4 corners of 2 coordinates")
+        if not (isinstance(ob, list) and len(ob) == 4):
+            found = f"{len(ob)} corners" if isinstance(ob, list) else f"a {type(ob).__name__}"
+            raise ValueError(f"{path}: obstacle {i} is not a rectangle's 4 corners (found {found})")
+        for j, corner in enumerate(ob):
+            if not _is_point(corner):
+                raise ValueError(f"{path}: obstacle {i} corner {j} is not a point [x, y]: {json.dumps(corner)[:40]}")
     return m
 
 
@@ -260,14 +285,29 @@ def check_path(m: dict, waypoints, cost: float, spec: PlanSpec) -> PathCheck:
     k = int(moves.argmax())
     if moves[k] > spec.max_move + TOL:
         return PathCheck(False, f"move {k} is {moves[k]:.6f} per axis, above the bound {spec.max_move:.6f}", length)
+    # Each rectangle's bounding box: a point farther than its margin from the box (a lower bound on
+    # its distance to the rectangle) cannot fail, a segment whose box misses it cannot meet it, so
+    # the exact tests run only where they can matter (the verdicts are the same, many times faster).
+    boxes = [(min(p[0] for p in ob), min(p[1] for p in ob), max(p[0] for p in ob), max(p[1] for p in ob))
+             for ob in m["obstacles"]]
     for k in range(1, len(w)):
         mk = spec.margin(k)
+        x, y = float(w[k][0]), float(w[k][1])
         for i, ob in enumerate(m["obstacles"]):
+            x0, y0, x1, y1 = boxes[i]
+            if math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)) > mk:
+                continue
             d = distance(w[k], ob)
             if d < mk - TOL:
                 return PathCheck(False, f"waypoint {k} is {d:.6f} from obstacle {i}, under its margin {mk:.6f}", length)
     true_cost = linear_length(w, spec)
     if not (isinstance(cost, (int, float)) and math.isfinite(cost)) or abs(cost - true_cost) > TOL * max(1.0, true_cost):
         return PathCheck(False, f"cost {cost!r} but the path's linearised length is {true_cost:.6f}", length)
-    crossings = sum(any(segment_hits(w[k], w[k + 1], ob) for ob in m["obstacles"]) for k in range(len(w) - 1))
+    def near(k: int, i: int) -> bool:
+        x0, y0, x1, y1 = boxes[i]
+        (ax, ay), (bx, by) = w[k], w[k + 1]
+        return not (max(ax, bx) < x0 or min(ax, bx) > x1 or max(ay, by) < y0 or min(ay, by) > y1)
+
+    crossings = sum(any(near(k, i) and segment_hits(w[k], w[k + 1], ob) for i, ob in enumerate(m["obstacles"]))
+                    for k in range(len(w) - 1))
     return PathCheck(True, "", length, crossings)

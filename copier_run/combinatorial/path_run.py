@@ -77,7 +77,51 @@ def make_path_plan(cfg) -> CombPlan:
         check_ranknet(name, cfg[name])
     stem = Path(cfg.results_dir) / "path_planning" / scale_name(env) / method / f"seed_{cfg.seed}"
     data = Path(env.data_dir) / env.maps / f"instances_{env.instance_seed}"
-    return CombPlan(cfg, stem, data, PATH)
+    plan = CombPlan(cfg, stem, data, PATH)
+    check_cache(plan)
+    return plan
+
+
+# -------------------------------------------------------------------------- the map and label cache
+
+
+def split_sizes(env) -> instlib.SplitSizes:
+    return instlib.SplitSizes(env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test)
+
+
+def read_map(path: Path) -> Map:
+    """A cached map, its shape checked; a damaged file is a DamagedError naming it (deleted, it is generated again)."""
+    try:
+        return Map.read(path)
+    except ValueError as exc:  # read_map names the file
+        raise instlib.damaged(exc) from None
+
+
+#: caches already checked in this process, by their files' stamps (the CLI plans each job twice)
+_CHECKED: set = set()
+
+
+def check_cache(plan: CombPlan) -> None:
+    """The maps and this model's labels under ``plan.data``, as far as they exist, read and checked
+    before a run writes anything: a damaged file is one line naming it (exit 1), not a traceback."""
+    env = plan.cfg.env
+    with instlib.as_run_errors(env.data_dir):
+        cached = instlib.cached_instances(plan.data, split_sizes(env), pathlib_.SUFFIX, env.instance_seed,
+                                          pathlib_.MAP_SPECS[env.maps].tag())
+    maps = [p for found in cached.values() for _, p in found]
+    label_of = {p: label_folder(plan) / (p.name.removesuffix(pathlib_.SUFFIX) + ".label.json") for p in maps}
+    key = (label_folder(plan), instlib.stamp([q for p in maps for q in (p, label_of[p])]))
+    if key in _CHECKED:
+        return
+    for p in maps:
+        m = read_map(p)
+        if label_of[p].exists():
+            try:
+                PATH.read_solution(plan, label_of[p], m, "label")
+            except (ValueError, KeyError, TypeError, AttributeError) as exc:
+                why = f"is not JSON ({exc})" if isinstance(exc, json.JSONDecodeError) else exc
+                raise instlib.damaged(f"{label_of[p]}: {why}", "labelled again") from None
+    _CHECKED.add(key)
 
 
 # ------------------------------------------------------------------------------ paths, checked
@@ -147,9 +191,9 @@ class PathProblem:
 
     def instances(self, plan: CombPlan) -> dict[str, list[Map]]:
         env = plan.cfg.env
-        sizes = instlib.SplitSizes(env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test)
-        paths = pathlib_.make_path_instances(plan.data, env.maps, env.instance_seed, sizes)
-        return {split: [Map.read(p) for p in ps] for split, ps in paths.items()}
+        with instlib.as_run_errors(env.data_dir):  # the plan checked the cache; as it says, if it changed since
+            paths = pathlib_.make_path_instances(plan.data, env.maps, env.instance_seed, split_sizes(env))
+        return {split: [read_map(p) for p in ps] for split, ps in paths.items()}
 
     def labels(self, plan: CombPlan, split: str, maps: list[Map]) -> list[tuple[Map, Result]]:
         """(map, label) of every map whose label found a feasible path (the others cannot teach)."""

@@ -14,7 +14,6 @@ env:
   best_time_limit: 20.0
   label_jobs: 2
   data_dir: results/mvc
-  lam: 1.0
 views:
   split: default
   a: null
@@ -58,7 +57,7 @@ graph_learner:
   demo_c: 0.2
   demo_decay: 0.05
   steps_per_round: 1000
-  bc_epochs: 20
+  bc_steps: 20
 ilp_learner:
   hidden:
   - 64
@@ -81,7 +80,6 @@ diagnostics:
 method: gurobi
 seed: 0
 total_timesteps: 200000
-lam: 1.0
 lam_schedule: constant
 lam_final: 0.0
 eval_episodes: 10

@@ -19,7 +19,6 @@ env:
   best_time_limit: 10.0
   label_jobs: 2
   data_dir: results/path_planning
-  lam: 1.0
 views:
   split: default
   a: null
@@ -81,7 +80,6 @@ diagnostics:
 method: copier
 seed: 0
 total_timesteps: 200000
-lam: 1.0
 lam_schedule: constant
 lam_final: 0.0
 eval_episodes: 10
