@@ -334,9 +334,9 @@ def test_bad_multirun_fails_before_any_job(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def base_run(tmp_path_factory) -> Result:
-    """CoPiEr on Acrobot, seed 0, TINY budget: 8 iterations per view."""
-    return ok(run_cli(tmp_path_factory.mktemp("base"), *TINY))
+def base_run(shared_runs) -> Result:
+    """CoPiEr on Acrobot, seed 0, TINY budget: 8 iterations per view (made once per session, conftest.py)."""
+    return shared_runs.get("tiny")
 
 
 def copy_base(base_run: Result, tmp_path: Path) -> Path:
@@ -371,16 +371,21 @@ def test_rerun_with_different_config_is_refused(base_run, tmp_path, override, ke
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"], "something was written to cwd"
 
 
-def test_a_baseline_is_the_same_run_whatever_lam_and_the_exchange_say(tmp_path):
+def test_a_baseline_is_the_same_run_whatever_lam_and_the_exchange_say(method_runs, tmp_path):
     # single-view PG never reads lam or the exchange: a rerun with others finds the run complete
-    first = ok(run_cli(tmp_path / "a", *TINY, "method=single", "lam=0.1"))
-    stem = run_base(first.res, "acrobot", "single")
-    before = snapshot(first.res)
-    again = run_cli(tmp_path / "a", *TINY, "method=single", "lam=0.003", "exchange=trajectory", "quiet=false", res=first.res)
+    # (the run is a copy of method_runs' single-view run on Acrobot, made with env.lam and the
+    # interactive exchange)
+    res = tmp_path / "a" / "res"
+    shutil.copytree(ok(method_runs[("acrobot", "single")]).res, res)
+    stem = run_base(res, "acrobot", "single")
+    lam = yaml.safe_load(stem.with_suffix(".yaml").read_text())["lam"]
+    assert lam != 0.1
+    before = snapshot(res)
+    again = run_cli(tmp_path / "a", *TINY, "method=single", "lam=0.1", "exchange=trajectory", "quiet=false", res=res)
     assert again.returncode == 0, again.describe()
     assert "complete" in again.stdout and "skipping" in again.stdout, again.describe()
-    assert snapshot(first.res) == before
-    assert yaml.safe_load(stem.with_suffix(".yaml").read_text())["lam"] == 0.1  # the record is untouched
+    assert snapshot(res) == before
+    assert yaml.safe_load(stem.with_suffix(".yaml").read_text())["lam"] == lam  # the record is untouched
     # while for CoPiEr the same change is another run (test_rerun_with_different_config_is_refused)
 
 
@@ -428,39 +433,38 @@ RESUME = ["total_timesteps=24576", "learner.n_steps=128", "learner.n_envs=8", "e
 RESUME_ITERS = 12
 
 
-def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
-    killed_dir, ref_dir = tmp_path / "killed", tmp_path / "ref"
+def test_resume_after_kill_matches_uninterrupted_run(shared_runs, tmp_path):
+    killed_dir = tmp_path / "killed"
     killed_dir.mkdir()
-    with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        ref_future = pool.submit(run_cli, ref_dir, *RESUME)  # the uninterrupted run, meanwhile
+    # the uninterrupted run, meanwhile (made once per session: test_hardening compares with it too)
+    ref_future = shared_runs.start("resume-ref")
+    res = killed_dir / "res"
+    stem = run_base(res, "acrobot", "copier")
+    csv_path = stem.with_suffix(".csv")
+    argv = [*cli(), *RESUME, f"results_dir={res}"]
+    with open(killed_dir / "out1", "w") as out, open(killed_dir / "err1", "w") as err:
+        proc = subprocess.Popen(argv, cwd=killed_dir, stdout=out, stderr=err, env=child_env())
+        deadline = time.monotonic() + 300
+        try:
+            while time.monotonic() < deadline and proc.poll() is None:
+                done = [it for it, vs in by_iteration(complete_rows(csv_path)).items() if len(vs) == 2]
+                if len(done) >= 5:
+                    break
+                time.sleep(0.02)
+            proc.send_signal(signal.SIGKILL)
+        finally:
+            proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, (
+        f"the run was not killed mid-way (rc={proc.returncode}): {(killed_dir / 'err1').read_text()[-2000:]}"
+    )
+    at_kill = complete_rows(csv_path)
+    assert 5 <= max(int(r["iteration"]) for r in at_kill) < RESUME_ITERS
+    assert json.loads(stem.with_suffix(".json").read_text())["status"] == "running"
+    assert list(stem.with_suffix(".ckpt").glob("iter_*/COMPLETE")), "no checkpoint before the kill"
 
-        res = killed_dir / "res"
-        stem = run_base(res, "acrobot", "copier")
-        csv_path = stem.with_suffix(".csv")
-        argv = [*cli(), *RESUME, f"results_dir={res}"]
-        with open(killed_dir / "out1", "w") as out, open(killed_dir / "err1", "w") as err:
-            proc = subprocess.Popen(argv, cwd=killed_dir, stdout=out, stderr=err, env=child_env())
-            deadline = time.monotonic() + 300
-            try:
-                while time.monotonic() < deadline and proc.poll() is None:
-                    done = [it for it, vs in by_iteration(complete_rows(csv_path)).items() if len(vs) == 2]
-                    if len(done) >= 5:
-                        break
-                    time.sleep(0.02)
-                proc.send_signal(signal.SIGKILL)
-            finally:
-                proc.wait(timeout=60)
-        assert proc.returncode == -signal.SIGKILL, (
-            f"the run was not killed mid-way (rc={proc.returncode}): {(killed_dir / 'err1').read_text()[-2000:]}"
-        )
-        at_kill = complete_rows(csv_path)
-        assert 5 <= max(int(r["iteration"]) for r in at_kill) < RESUME_ITERS
-        assert json.loads(stem.with_suffix(".json").read_text())["status"] == "running"
-        assert list(stem.with_suffix(".ckpt").glob("iter_*/COMPLETE")), "no checkpoint before the kill"
-
-        r = ok(run_cli(killed_dir, *RESUME, res=res))
-        assert "resuming at iteration" in r.stdout, r.describe()
-        ref = ok(ref_future.result())
+    r = ok(run_cli(killed_dir, *RESUME, res=res))
+    assert "resuming at iteration" in r.stdout, r.describe()
+    ref = ok(ref_future.result())
 
     rows = read_rows(csv_path)
     assert header(csv_path) == COLUMNS
@@ -539,11 +543,12 @@ def test_kill_after_last_rows_before_final_checkpoint(base_run, tmp_path):
 # ---------------------------------------------------------------------------- 4. determinism
 
 
-def test_same_seed_same_csv_other_seed_differs(base_run, tmp_path):
-    runs = run_many({"again": (tmp_path / "again", TINY), "seed1": (tmp_path / "seed1", [*TINY, "seed=1"])})
+def test_same_seed_same_csv_other_seed_differs(base_run, shared_runs, tmp_path):
+    shared_runs.start("tiny-seed1")  # seed 1 meanwhile (made once per session: test_sweeps reads it too)
+    again_run = run_cli(tmp_path / "again", *TINY)  # a second, independent process with seed 0
     base = read_rows(run_base(base_run.res, "acrobot", "copier").with_suffix(".csv"))
-    again = read_rows(run_base(ok(runs["again"]).res, "acrobot", "copier").with_suffix(".csv"))
-    other = read_rows(run_base(ok(runs["seed1"]).res, "acrobot", "copier", seed=1).with_suffix(".csv"))
+    again = read_rows(run_base(ok(again_run).res, "acrobot", "copier").with_suffix(".csv"))
+    other = read_rows(run_base(shared_runs.get("tiny-seed1").res, "acrobot", "copier", seed=1).with_suffix(".csv"))
     assert len(base) == 2 * T // 2 // BATCH
     assert without_wall(again) == without_wall(base), "same seed, different CSV"
     assert [r["wall_time_s"] for r in again] != ["0.0"] * len(again)
@@ -562,10 +567,12 @@ ENVS = ["acrobot", "hopper"]
 
 
 @pytest.fixture(scope="module")
-def method_runs(tmp_path_factory) -> dict[tuple[str, str], Result]:
+def method_runs(tmp_path_factory, base_run) -> dict[tuple[str, str], Result]:
     base = tmp_path_factory.mktemp("methods")
-    jobs = {(env, m): (base / f"{env}-{m}", [*TINY, f"env={env}", f"method={m}"]) for env in ENVS for m in METHODS}
-    return run_many(jobs)
+    # CoPiEr on Acrobot is base_run (acrobot and copier are the defaults): not made twice
+    jobs = {(env, m): (base / f"{env}-{m}", [*TINY, f"env={env}", f"method={m}"]) for env in ENVS for m in METHODS
+            if (env, m) != ("acrobot", "copier")}
+    return {**run_many(jobs), ("acrobot", "copier"): base_run}
 
 
 def is_nan(v: str) -> bool:
@@ -647,16 +654,17 @@ def test_method_end_to_end(method_runs, env, method):
 
 
 @pytest.fixture(scope="module")
-def feature_runs(tmp_path_factory) -> dict[str, Result]:
+def feature_runs(tmp_path_factory, shared_runs) -> dict[str, Result]:
     base = tmp_path_factory.mktemp("features")
+    # the exchanges' runs are test_teaching's, made once per session (conftest.py): TINY evaluated
+    # only at the end, lam = 1; Hopper episodes end early, so sampled returns (and so a teacher)
+    # exist from the start
+    shared = {"trajectory": shared_runs.start("teach-trajectory"), "none": shared_runs.start("teach-none")}
     jobs = {
         "thirds": [*TINY, "views=thirds"],
         "mixed": [*TINY, "learner_a=ppo", "learner_a.n_steps=64", "learner_a.n_envs=4"],
-        # Hopper episodes end early, so sampled returns (and so a teacher) exist from the start
-        "trajectory": [*TINY, "env=hopper", "exchange=trajectory"],
-        "none": [*TINY, "exchange=none"],
     }
-    return run_many({k: (base / k, v) for k, v in jobs.items()})
+    return {**run_many({k: (base / k, v) for k, v in jobs.items()}), **{k: f.result() for k, f in shared.items()}}
 
 
 def test_three_views(feature_runs):

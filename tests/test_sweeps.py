@@ -4,6 +4,7 @@ launcher runs end to end; the experiment=control_table preset composes the paper
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 from test_cli import TINY, by_iteration, ok, read_rows, run_base, run_cli, run_killed_at, without_wall
@@ -16,26 +17,29 @@ def files(stem: Path) -> dict[str, bytes]:
     return {s: stem.with_suffix(s).read_bytes() for s in (".csv", ".yaml", ".json")}
 
 
-def test_relaunched_sweep_skips_complete_runs_and_resumes_interrupted_ones(tmp_path):
+def test_relaunched_sweep_skips_complete_runs_and_resumes_interrupted_ones(shared_runs, tmp_path):
     sweep = ["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "seed=0,1", *TINY, "checkpoint_every=2", "quiet=false"]
-    # seed 0 finishes; seed 1 is killed -9 just before its checkpoint at iteration 6
-    ok(run_cli(tmp_path, *TINY, "checkpoint_every=2", "seed=0"))
-    run_killed_at(tmp_path, 6, *TINY, "checkpoint_every=2", "seed=1")
+    # seed 1 finished; seed 0 was killed -9 just before its checkpoint at iteration 6: copies of the
+    # session's shared runs (conftest.py; checkpoint_every is a runtime key)
+    for name in ("killed-at-6", "tiny-seed1", "tiny"):  # two at a time, if not made yet
+        shared_runs.start(name)
     res = tmp_path / "res"
-    done, killed = run_base(res, "acrobot", "copier", 0), run_base(res, "acrobot", "copier", 1)
+    shutil.copytree(shared_runs.get("killed-at-6"), res)
+    shutil.copytree(shared_runs.get("tiny-seed1").res, res, dirs_exist_ok=True)
+    done, killed = run_base(res, "acrobot", "copier", 1), run_base(res, "acrobot", "copier", 0)
     before = files(done)
     assert json.loads(killed.with_suffix(".json").read_text())["status"] == "running"
     assert max(by_iteration(read_rows(killed.with_suffix(".csv")))) == 6
 
     r = ok(run_cli(tmp_path, *sweep))  # the same sweep, launched again
-    assert "complete:" in r.output and "already has all" in r.output  # seed 0 is skipped...
+    assert "complete:" in r.output and "already has all" in r.output  # seed 1 is skipped...
     assert files(done) == before  # ...and left byte for byte as it was
-    rows = read_rows(killed.with_suffix(".csv"))  # seed 1 resumed from its checkpoint at 4
+    rows = read_rows(killed.with_suffix(".csv"))  # seed 0 resumed from its checkpoint at 4
     assert sorted(by_iteration(rows)) == list(range(1, ITERS + 1))
     assert len(rows) == 2 * ITERS
     assert json.loads(killed.with_suffix(".json").read_text())["status"] == "complete"
-    ref = ok(run_cli(tmp_path / "ref", *TINY, "checkpoint_every=2", "seed=1"))
-    assert without_wall(rows) == without_wall(read_rows(run_base(ref.res, "acrobot", "copier", 1).with_suffix(".csv")))
+    ref = shared_runs.get("tiny")  # seed 0 uninterrupted
+    assert without_wall(rows) == without_wall(read_rows(run_base(ref.res, "acrobot", "copier", 0).with_suffix(".csv")))
 
 
 def test_submitit_local_multirun_end_to_end(tmp_path):

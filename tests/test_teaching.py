@@ -29,18 +29,19 @@ LEARN_THRESHOLD = -150.0
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, shared_runs):
     base = tmp_path_factory.mktemp("teaching")
+    # made once per session (conftest.py; test_cli's exchange tests read them too): [*TEACH,
+    # "exchange=none"] and, Hopper episodes ending early (the hopper falls) so that both views finish
+    # training episodes in every iteration and a teacher can be chosen, [*TEACH, "env=hopper",
+    # "exchange=trajectory"]
+    shared = {k: shared_runs.start(f"teach-{k}") for k in ("none", "trajectory")}
     jobs = {
         "kl": [*TEACH],
-        "none": [*TEACH, "exchange=none"],
         "bc": [*TEACH, "exchange.loss=bc"],
-        # Hopper episodes end early (the hopper falls), so both views finish training episodes in
-        # every iteration and a teacher can be chosen
-        "trajectory": [*TEACH, "env=hopper", "exchange=trajectory"],
         "learn": LEARN,
     }
-    return run_many({k: (base / k, v) for k, v in jobs.items()})
+    return {**run_many({k: (base / k, v) for k, v in jobs.items()}), **{k: f.result() for k, f in shared.items()}}
 
 
 def rows_of(r, env="acrobot"):
