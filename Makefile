@@ -24,8 +24,9 @@ install-ray: install
 run: install
 	$(VENV)/bin/copier-run
 
+# Both cores (pytest-xdist): a file's tests stay on one worker, so its module fixtures are made once.
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 --dist loadfile
 
 # Throughput of the runner against the raw simulator and SB3 PPO (writes results/bench/bench.csv).
 bench: install

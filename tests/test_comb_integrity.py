@@ -37,21 +37,11 @@ FAMILIES = {
 NEVER = "an invalid solution is never counted"
 RESOLVE = "delete it to solve it again, or use overwrite=true"
 NOT_ALONE = "use overwrite=true (its round's solutions taught the views, so it cannot be solved again alone)"
-_BUILT: dict[str, Path] = {}
-
-
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    """family -> the folder holding its one complete tiny run (res/) and instances (data/)."""
-
-    def get(family: str) -> Path:
-        if family not in _BUILT:
-            base = tmp_path_factory.mktemp(family)
-            ok(run_cli(base, *FAMILIES[family][0], f"env.data_dir={base / 'data'}"))
-            _BUILT[family] = base
-        return _BUILT[family]
-
-    return get
+def built(shared_runs):
+    """family -> the folder holding its one complete tiny run (res/) and instances (data/): the
+    session's shared TINY_MVC / TINY_PATH run (conftest.py), which the cases copy before damaging."""
+    return lambda family: shared_runs.get(f"{family}-tiny").cwd
 
 
 class Case:
