@@ -24,9 +24,10 @@ install-ray: install
 run: install
 	$(VENV)/bin/copier-run
 
-# Both cores (pytest-xdist): a file's tests stay on one worker, so its module fixtures are made once.
+# Both cores (pytest-xdist): a file's tests stay on one worker, so its module fixtures are made once;
+# the 25 slowest tests are listed at the end, so where the time goes is in every CI log.
 test: install
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadfile --durations=25
 
 # Throughput of the runner against the raw simulator and SB3 PPO (writes results/bench/bench.csv).
 bench: install
