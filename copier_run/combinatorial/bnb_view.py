@@ -13,9 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable
 
-import torch as th
-
-from copier_run.combinatorial import nodesel, ranknet
+from copier_run.combinatorial import nodesel
 from copier_run.combinatorial.cotrain import Result
 
 
@@ -25,9 +23,11 @@ class BnbView:
                  extra_features: Callable | None = None):
         self.name, self.cfg, self.seed, self.node_budget = name, cfg, seed, node_budget
         self.build, self.to_target, self.decode, self.extra_features = build, to_target, decode, extra_features
+        from copier_run.combinatorial import ranknet  # torch loads with the first view, not on import
+
         self.config = ranknet.RankNetConfig(hidden=tuple(cfg.hidden), lr=cfg.learning_rate, max_epochs=cfg.epochs,
                                             patience=cfg.patience, seed=seed)
-        self.model: ranknet.RankNet | None = None
+        self.model: "ranknet.RankNet | None" = None
         self.examples = None  # DAgger's aggregated pairs, over passes and rounds
         self.val: tuple[list, list] = ([], [])
         self.val_examples = None  # the validation set's oracle pairs, collected once
@@ -73,12 +73,16 @@ class BnbView:
         # path-planning run's round 0).
         # Through Python file objects: a full disk is then an OSError (ENOSPC) the run reports with
         # one line, where torch's own file writer raises a RuntimeError that names no cause.
+        import torch as th
+
         with open(path, "wb") as f:
             th.save({"model": self.model}, f)
         with open(pairs_path(path), "wb") as f:
             th.save({"examples": self.examples}, f)
 
     def load(self, path: Path) -> None:
+        import torch as th
+
         state = th.load(path, weights_only=False)
         self.model = state["model"]
         if "examples" in state:  # one file holding both (models saved before the split)

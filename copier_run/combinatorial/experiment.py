@@ -39,7 +39,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Protocol
 
-import torch as th
 from omegaconf import OmegaConf
 
 from copier_run.combinatorial import instances as instlib
@@ -353,6 +352,8 @@ def train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resol
 
 def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resolved: dict, signals: Signals,
            at: _At) -> str:
+    import torch as th  # here, not on import: a rerun that only verifies a complete run needs no torch
+
     cfg, env, problem = plan.cfg, plan.cfg.env, plan.problem
     th.set_num_threads(cfg.torch_threads)
     t0 = time.perf_counter()

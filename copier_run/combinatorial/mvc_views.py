@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import networkx as nx
-import torch as th
 
 from copier_run.combinatorial import mvc, nodesel
 from copier_run.combinatorial.bnb_view import BnbView
@@ -80,10 +79,14 @@ class GraphView:
     def save(self, path: Path) -> None:
         # The whole learner (networks, optimisers, replay and demonstration buffers, RNG): a
         # resumed run continues exactly where the saved round ended.
+        import torch as th
+
         with open(path, "wb") as f:  # a full disk is an OSError (ENOSPC), as in BnbView.save
             th.save({"learner": self.learner, "graphs": self.graphs}, f)
 
     def load(self, path: Path) -> None:
+        import torch as th
+
         state = th.load(path, weights_only=False)
         self.learner, self.graphs = state["learner"], state["graphs"]
 

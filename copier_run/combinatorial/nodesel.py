@@ -19,15 +19,17 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 from pyscipopt import SCIP_BRANCHDIR, SCIP_LPSOLSTAT, SCIP_NODETYPE, Model, Nodesel
 
 from copier_run.interrupt import Interrupted
 
-from .ranknet import RankNet, RankNetConfig
 from .solving import optimize
+
+if TYPE_CHECKING:  # torch loads with the first RankNet, not with this module (a verifying rerun needs none)
+    from .ranknet import RankNet, RankNetConfig
 
 # One line per feature.  "root bound" = |SCIP's root lower bound| (at least 1e-4), the
 # transformed (minimisation) space throughout.  Branching features use the first bound
@@ -485,6 +487,8 @@ def dagger(
         raise ValueError(f"{len(instances)} instances but {len(targets)} targets")
     if passes < 1:
         raise ValueError(f"passes must be >= 1, got {passes}")
+    from .ranknet import RankNet, RankNetConfig
+
     config = config or RankNetConfig(seed=seed)
     val = val_examples
     if val is None and val_instances:
