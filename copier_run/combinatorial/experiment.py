@@ -190,12 +190,27 @@ def last_round(plan: CombPlan) -> int:
     return max(done, default=-1)
 
 
-def write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
+def csv_text(columns: list[str], rows: list[dict]) -> str:
+    """A run's CSV as text (what write_csv writes, and what verify compares a CSV on disk with)."""
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
     w.writeheader()
     w.writerows(rows)
-    _atomic_write(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
+    _atomic_write(path, csv_text(columns, rows))
+
+
+def final_of(name: str, per: list[Result]) -> Result | None:
+    """The practical "Final" of one instance: the better view's feasible solution, with the nodes
+    and seconds of all views (None: no view found one)."""
+    top = min((r for r in per if r.feasible), key=lambda r: r.objective, default=None)
+    if top is None:
+        return None
+    return Result(name, "final", top.objective, top.solution, sum(r.nodes for r in per),
+                  round(sum(r.seconds for r in per), 4), top.extra)
 
 
 # ---------------------------------------------------------------------------------------- the run
@@ -442,11 +457,9 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
                 meta.setdefault("skipped", []).append(str(exc))
                 say(f"skipped: {exc}")
         test_results += per
-        if len(per) > 1:  # the practical "Final": the better view on each instance
-            top = min((r for r in per if r.feasible), key=lambda r: r.objective, default=None)
-            if top is not None:
-                test_results.append(Result(inst.name, "final", top.objective, top.solution, sum(r.nodes for r in per),
-                                           round(sum(r.seconds for r in per), 4), top.extra))
+        final = final_of(inst.name, per) if len(per) > 1 else None
+        if final is not None:
+            test_results.append(final)
     rows += [problem.row(r, final_round, "test", best) for r in test_results]
     wall = time.perf_counter() - t0
     with signals.critical():

@@ -34,7 +34,7 @@ from omegaconf import OmegaConf
 
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial.cotrain import Result
-from copier_run.combinatorial.experiment import CombPlan, shared_data, solution_path
+from copier_run.combinatorial.experiment import CombPlan, csv_text, final_of, shared_data, solution_path
 from copier_run.errors import DamagedError
 
 NEVER_COUNTED = "an invalid solution is never counted"
@@ -138,23 +138,11 @@ def rebuild(plan: CombPlan, meta: dict, cache: dict | None = None) -> tuple[list
             per.append(r)
             rows.append(problem.row(r, final_round, "test", best))
             sources.append(f"its solution file {path}")
-        if len(names) > 1 and len(per) == len(names):  # the practical "Final", as train builds it
-            top = min((r for r in per if r.feasible), key=lambda r: r.objective, default=None)
-            if top is not None:
-                final = Result(inst.name, "final", top.objective, top.solution, sum(r.nodes for r in per),
-                               round(sum(r.seconds for r in per), 4), top.extra)
-                rows.append(problem.row(final, final_round, "test", best))
-                sources.append("the better of its views' solutions")
+        final = final_of(inst.name, per) if len(names) > 1 and len(per) == len(names) else None
+        if final is not None:
+            rows.append(problem.row(final, final_round, "test", best))
+            sources.append("the better of its views' solutions")
     return rows, sources, missing
-
-
-def csv_text(columns: list[str], rows: list[dict]) -> str:
-    """The CSV as :func:`experiment.write_csv` writes it."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
 
 
 def _key(fields: list[str]) -> str:
