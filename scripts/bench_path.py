@@ -3,7 +3,7 @@
 ``results/bench/nodesel_path.csv`` (view, selector, instance, nodes, seconds, cost): SCIP's default
 node selection and the RankNet selector (policy mode, trained by DAgger on separate maps) on the
 same "code" maps (18 squares, 20 waypoints) at each view's node budget (MILP 500, QCQP 5000), and
-their nodes per second. Every path is checked by ``path.check_path`` before it is written.
+their nodes per second. Every path is checked by ``path_check.check_path`` before it is written.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 import torch as th
 
 from copier_run.combinatorial import instances as ins
-from copier_run.combinatorial import nodesel, path, path_models as pm
+from copier_run.combinatorial import nodesel, path, path_check, path_models as pm
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
                 if res.assignment is not None:
                     w = pm.assignment_to_waypoints(res.assignment, spec)
                     cost = path.linear_length(w, spec)
-                    verdict = path.check_path(m, w, cost, spec)
+                    verdict = path_check.check_path(m, w, None, spec)
                     assert verdict.feasible, f"{view} {name} {m['name']}: {verdict.reason}"
                 rows.append({"view": view, "selector": name, "instance": m["name"], "nodes": res.nodes,
                              "seconds": round(res.seconds, 4), "cost": cost})

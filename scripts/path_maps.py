@@ -9,7 +9,7 @@ Per generator in path.MAP_SPECS (default: appendix, code), over the first --maps
   blocked: SCIP's default node selection on the MILP (budget --milp-budget) and on the QCQP (budget
   --qcqp-budget) at N = --waypoints, each under --time-limit seconds; nodes, seconds, SCIP status,
   cost (the linearised length of the best path), the objective's slack over that cost, and
-  path.check_path's verdict (feasible, reason, crossings: segments that meet an obstacle).
+  path_check.check_path's verdict (feasible, reason) and the path's Euclidean length.
 
 Writes one tidy CSV (--out) and prints a short summary.
 """
@@ -24,6 +24,7 @@ from pathlib import Path
 import pandas as pd
 
 from copier_run.combinatorial import instances, nodesel, path
+from copier_run.combinatorial import path_check
 from copier_run.combinatorial import path_models as pm
 
 
@@ -40,9 +41,9 @@ def solve_row(m: dict, view: str, spec: path.PlanSpec, budget: int, time_limit: 
     if w is None:
         return {**row, "feasible": False, "reason": "no solution"}
     cost = path.linear_length(w, spec)
-    check = path.check_path(m, w, cost, spec)
+    check = path_check.check_path(m, w, None, spec)
     return {**row, "cost": cost, "objective_slack": res.objective - cost, "feasible": check.feasible,
-            "reason": check.reason, "crossings": check.crossings, "euclidean_length": check.length}
+            "reason": check.reason, "euclidean_length": check.length}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     v = d[d.record == "solve"]
     if len(v):
         print(v.groupby(["generator", "view"]).agg(
-            solves=("map", "size"), feasible=("feasible", "mean"), with_crossing=("crossings", lambda c: (c > 0).mean()),
+            solves=("map", "size"), feasible=("feasible", "mean"),
             nodes_mean=("nodes", "mean"), seconds_mean=("seconds", "mean"), seconds_max=("seconds", "max"),
             cost_mean=("cost", "mean"), slack_max=("objective_slack", "max")).to_string())
     return 0

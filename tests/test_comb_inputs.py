@@ -275,7 +275,7 @@ def test_a_map_with_a_malformed_obstacle(tmp_path, capsys, monkeypatch, damage):
 
 def test_a_path_label_that_is_not_json(tmp_path, capsys, monkeypatch):
     data, root = path_set(tmp_path)
-    folder = root / "labels_n8_d50_s0.0001_r0.005_m10000"  # the planning model's label folder (path_run)
+    folder = root / "labels_n8_d50_s0.0001_risk0.005_mtight"  # the planning model's label folder (path_run)
     folder.mkdir()
     label = folder / "test_000.label.json"
     label.write_text("{")

@@ -174,7 +174,7 @@ def mismatch_objective(c: Case) -> tuple[Path, str]:
         return p, f"objective {d['objective']} but the cover has {len(d['cover'])} vertices"
     d["cost"] += 0.5
     p.write_text(json.dumps(d))
-    return p, f"the path fails the check: cost {d['cost']!r} but the path's linearised length is"
+    return p, f"the path fails the check: cost {d['cost']!r} but the path's length is"
 
 
 def not_json(c: Case) -> tuple[Path, str]:

@@ -1,6 +1,6 @@
 """Tests of the path-planning views (copier_run.combinatorial.path_models).
 
-Paths are judged by path.check_path (plain geometry, independent of both formulations); expected
+Paths are judged by path_check.check_path (exact geometry, independent of both formulations); expected
 costs, sides and feature vectors are derived by hand in the comments, never taken from the code
 under test. Small models only (N = 6-8 waypoints, 1-3 axis-aligned obstacles).
 """
@@ -13,6 +13,7 @@ import pytest
 from pyscipopt import SCIP_PARAMSETTING
 
 from copier_run.combinatorial import nodesel, path
+from copier_run.combinatorial.path_check import check_path
 from copier_run.combinatorial import path_models as pm
 
 SPEC = path.PlanSpec(waypoints=8)
@@ -32,7 +33,8 @@ def hand_faces(x0, y0, x1, y1):
 # nearest the diagonal above is (0.35, 0.6), |y - x| / sqrt2 = 0.177 from it; below, (0.65, 0.3) is
 # 0.247 away, so the short detour passes above (y - x > 0 where the path crosses x + y = 0.95).
 # The circle (centre (0.5, 0.45), radius 0.212) reaches 0.212 - 0.035 = 0.177 above the diagonal
-# and 0.212 + 0.035 = 0.247 below it: the same side, for the same reason.
+# and 0.212 + 0.035 = 0.247 below it: the same side, for the same reason (the QCQP's inflation of
+# the radius is the same all round).
 ONE = {"name": "one", "start": [0, 0], "goal": [1, 1], "obstacles": [box(0.35, 0.3, 0.65, 0.6)]}
 THREE = {"name": "three", "start": [0, 0], "goal": [1, 1], "obstacles": [
     box(0.35, 0.3, 0.65, 0.6), box(0.15, 0.45, 0.3, 0.6), box(0.6, 0.7, 0.75, 0.85)]}
@@ -53,12 +55,11 @@ def test_one_obstacle_both_views_feasible_and_pass_on_the_same_side():
     milp = pm.solve_milp_scip(ONE, SPEC, None)
     qcqp = pm.solve_qcqp_scip(ONE, SPEC, None)
     for s in (milp, qcqp):
-        check = path.check_path(ONE, s.waypoints, s.cost, SPEC)
-        assert check.feasible, check.reason
+        check = check_path(ONE, s.waypoints, None, SPEC)
+        assert check.feasible, check.reason  # every segment clear of the rectangle by its margin
         assert side_at(s.waypoints, 0.95) > 0.0  # above the centre's y - x = -0.05, see ONE
     # the MILP path avoids the rectangle between waypoints too, so it passes above its corner (0.35, 0.6)
     assert side_at(milp.waypoints, 0.95) >= 0.25 - 1e-6
-    assert path.check_path(ONE, milp.waypoints, milp.cost, SPEC).crossings == 0
     # both views cost more than the obstacle-free optimum sqrt2 cos(pi/100) (see the FREE test)
     assert min(milp.cost, qcqp.cost) > math.sqrt(2) * math.cos(math.pi / 100) + 1e-3
 
@@ -85,7 +86,7 @@ def test_obstacle_free_cost_is_the_straight_lines_linearised_length():
     for solve in (pm.solve_milp_scip, pm.solve_qcqp_scip):
         s = solve(FREE, spec, None)
         assert s.cost == pytest.approx(want, abs=1e-6)
-        assert path.check_path(FREE, s.waypoints, s.cost, spec).feasible
+        assert check_path(FREE, s.waypoints, None, spec).feasible
 
 
 def test_faces_are_outward_unit_normals_for_either_orientation():
@@ -118,8 +119,8 @@ def test_milp_target_round_trip_gives_satisfied_faces_and_a_feasible_assignment(
             z = [target[f"z_{k}_{i}_{f}"] for f in range(4)]
             assert sorted(z) == [0.0, 0.0, 0.0, 1.0]
             (hx, hy), b = hf[z.index(1.0)]
-            for j in (k, k + 1):  # both ends beyond the chosen face by their margin
-                assert hx * w[j][0] + hy * w[j][1] >= b + SPEC.margin(j) - 1e-6
+            for j in (k, k + 1):  # both ends beyond the chosen face by the segment's margin
+                assert hx * w[j][0] + hy * w[j][1] >= b + SPEC.margin(k, 3) - 1e-6
     # SCIP itself accepts the assignment (with d_k = each segment's linearised length)
     fresh, _ = pm.build_milp(THREE, SPEC)
     sol = fresh.createSol()
@@ -130,12 +131,15 @@ def test_milp_target_round_trip_gives_satisfied_faces_and_a_feasible_assignment(
     assert pm.qcqp_target(w, SPEC) == {n: v for n, v in target.items() if n[0] in "xy"}
 
 
-def test_complete_milp_turns_a_crossing_qcqp_path_into_a_feasible_milp_path():
+def test_complete_milp_turns_a_qcqp_path_beyond_no_single_face_into_a_feasible_milp_path():
     q = pm.solve_qcqp_scip(THREE, SPEC, None)
-    assert path.check_path(THREE, q.waypoints, q.cost, SPEC).crossings > 0  # the exchange has work to do
+    assert check_path(THREE, q.waypoints, None, SPEC).feasible
+    # some segment of the QCQP path rounds a corner beyond no single face: the exchange has work to do
+    assert min(slack for _, slack in pm.best_faces(THREE, q.waypoints, SPEC).values()) < -1e-6
     w, cost, nodes = pm.complete_milp(THREE, SPEC, pm.milp_target(THREE, q.waypoints, SPEC), node_budget=50)
-    check = path.check_path(THREE, w, cost, SPEC)
-    assert check.feasible and check.crossings == 0, check.reason
+    check = check_path(THREE, w, None, SPEC)
+    assert check.feasible, check.reason
+    assert min(slack for _, slack in pm.best_faces(THREE, w, SPEC).values()) >= -1e-6  # a MILP path
     assert nodes <= 50
 
 
@@ -157,8 +161,8 @@ def test_oracle_reaches_the_targets_objective_within_a_small_budget():
     res = nodesel.solve_with_selector(plain(model), sel, node_budget=20)
     assert res.objective is not None and res.objective <= best.cost + 1e-6
     assert sel.n_oracle_choices > 0
-    # SCIP's own node selection at the same budget has not found the optimum yet (measured with the
-    # pinned SCIP 10: 1.6308 at 20 nodes, 1.5548 at 40, the optimum 1.5436 after 69), so the target steered.
+    # SCIP's own node selection at the same budget has not found the optimum yet (so the target
+    # steered; measured with the pinned SCIP 10 before the margins became the total risk's share).
     model, _ = pm.build_milp(THREE, SPEC)
     default = nodesel.solve_with_selector(plain(model), None, node_budget=20)
     assert default.objective is None or default.objective > best.cost + 1e-3
@@ -233,14 +237,17 @@ def test_gurobi_matches_scip_on_a_small_map_and_refuses_a_large_one():
     pytest.importorskip("gurobipy")
     scip = pm.solve_milp_scip(THREE, SPEC, None)
     g = pm.gurobi_milp(THREE, SPEC, node_budget=10_000)
-    assert path.check_path(THREE, g.waypoints, g.cost, SPEC).feasible
+    assert check_path(THREE, g.waypoints, None, SPEC).feasible
     assert g.cost == pytest.approx(scip.cost, abs=1e-5)  # both optimal
     big = {**path.make_map(0, path.MAP_SPECS["code"]), "name": "big"}
     with pytest.raises(pm.DoesNotFit, match="big: .* exceed the gurobipy licence"):
         pm.gurobi_milp(big, path.PlanSpec(waypoints=20), node_budget=1)
 
 
-def test_qcqp_refuses_a_goal_inside_a_circle():
+def test_qcqp_has_no_path_when_the_goal_is_inside_an_inflated_circle():
+    # the box's circle has radius 0.05 sqrt2 = 0.0707 round (0.9, 0.9), 0.1414 from the goal, which is
+    # already under the radius plus the last segment's margin, Phi^-1(1 - 0.005 / 8) sqrt(8e-4) = 0.0913
     m = {"name": "blocked", "start": [0, 0], "goal": [1, 1], "obstacles": [box(0.85, 0.85, 0.95, 0.95)]}
-    with pytest.raises(ValueError, match="waypoint 8"):
-        pm.build_qcqp(m, SPEC)
+    assert SPEC.margin(7, 1) > 0.1414 - 0.0707
+    s = pm.solve_qcqp_scip(m, SPEC, None)
+    assert s.waypoints is None and s.cost is None

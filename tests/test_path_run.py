@@ -24,7 +24,7 @@ TINY_PATH = ["env=path_planning", "experiment=path_smoke", "env.rounds=1",
     (["env=path_planning", "env.waypoints=1"], "env.waypoints=1"),
     (["env=path_planning", "env.milp_node_budget=0"], "env.milp_node_budget=0"),
     (["env=path_planning", "env.qcqp_node_budget=-5"], "env.qcqp_node_budget=-5"),
-    (["env=path_planning", "env.delta=0.7"], "env.delta=0.7"),
+    (["env=path_planning", "env.risk_bound=0.7"], "env.risk_bound=0.7"),
     (["env=path_planning", "env.sigma2=nan"], "env.sigma2=nan"),
     (["env=path_planning", "env.rounds=7"], "env.sizes.unlabelled=64"),
     (["env=path_planning", "method=approx"], "method=approx"),
@@ -73,7 +73,7 @@ def test_every_counted_path_is_clear_of_every_rectangle_and_costs_its_length(pat
     r, stem, data = path_run
     sols = sorted(stem.with_suffix(".solutions").rglob("*.json"))
     assert sols, "no solutions written"
-    sigma, z = math.sqrt(1e-4), 2.5758293  # Phi^-1(1 - 0.005), a normal table
+    from scipy.stats import norm  # not the checker's statistics.NormalDist
     for p in sols:
         d = json.loads(p.read_text())
         assert set(d) >= {"map", "method", "waypoints", "cost"}
@@ -82,20 +82,21 @@ def test_every_counted_path_is_clear_of_every_rectangle_and_costs_its_length(pat
         m = json.loads(next(data.rglob(f"{d['map']}.json")).read_text())
         w = d["waypoints"]
         assert len(w) == 9 and w[0] == pytest.approx([0, 0], abs=1e-5) and w[-1] == pytest.approx([1, 1], abs=1e-5)
+        # one total risk 0.005 over 8 segments x the map's obstacles; waypoint k ends segment k - 1,
+        # whose margin is Phi^-1(1 - delta) sqrt(k 1e-4)
+        z = norm.isf(0.005 / (8 * len(m["obstacles"])))
         for k, pt in enumerate(w[1:], start=1):
             for rect in m["obstacles"]:
-                assert clearance(pt, rect) >= z * sigma * math.sqrt(k) - 1e-5, (p, k)
-        # the objective's length: each segment measured by the best of 50 directions
-        cost = sum(max(math.cos(2 * math.pi * s / 50) * (b[0] - a[0]) + math.sin(2 * math.pi * s / 50) * (b[1] - a[1])
-                       for s in range(50)) for a, b in zip(w, w[1:]))
-        assert d["cost"] == pytest.approx(cost, rel=1e-9)
+                assert clearance(pt, rect) >= z * math.sqrt(k * 1e-4) - 1e-5, (p, k)
+        # the cost is the path's Euclidean length
+        assert d["cost"] == pytest.approx(sum(math.dist(a, b) for a, b in zip(w, w[1:])), rel=1e-9)
 
 
 def test_csv_rows_final_is_the_better_view(path_run):
     r, stem, data = path_run
     with open(stem.with_suffix(".csv"), newline="") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == ["round", "split", "map", "method", "objective", "nodes", "seconds", "gap", "crossings"]
+    assert list(rows[0]) == ["round", "split", "map", "method", "objective", "nodes", "seconds", "gap"]
     test = [row for row in rows if row["split"] == "test"]
     for name in {row["map"] for row in test}:
         by = {row["method"]: float(row["objective"]) for row in test if row["map"] == name}

@@ -1,4 +1,4 @@
-"""Risk-aware path planning (Section 6.3): maps, the planning model's numbers, and the path checker.
+"""Risk-aware path planning (Section 6.3): maps and the planning model's numbers.
 
 A map is a plain dict, cached as ``<name>.json``::
 
@@ -13,20 +13,15 @@ within ``clear`` of the goal (the paper) or of the start (a start inside an obst
 
 The planning model (after Ono and Williams 2008, as in the authors' code), ``PlanSpec``:
 waypoints x_0 = start, ..., x_N = goal with x_{k+1} = x_k + 0.5 u_k, |u_k| <= 3 sqrt(2) / N per
-axis; the cost is the path length linearised by ``directions`` unit vectors,
-d_k >= cos(t_s) dx + sin(t_s) dy; the position at step k is uncertain with covariance
-P_k = k sigma2 I, and each (waypoint, obstacle) pair may fail with probability ``delta``: a
-waypoint is safe from a convex obstacle when its distance to it is at least the margin
-m_k = Phi^-1(1 - delta) sqrt(k sigma2) (the supporting line at the nearest point separates them,
-and the Gaussian error crosses it with probability Phi(-dist / sqrt(k sigma2)) <= delta).
+axis; the position at step k is uncertain with covariance P_k = k sigma2 I; one total risk bound
+Delta (``risk_bound``) for the whole path, allocated uniformly over its N x n_obstacles (segment,
+obstacle) constraints by Boole's inequality, so segment k keeps the margin
+m_k = Phi^-1(1 - Delta / (N n_obstacles)) sqrt((k + 1) sigma2) from every obstacle (``margin``).
+Both views minimise the length linearised by ``directions`` unit vectors,
+d_k >= cos(t_s) dx + sin(t_s) dy (``linear_length``).
 
-Risk allocation: by Boole's inequality the probability that any waypoint hits any obstacle is at
-most the sum of the per-pair risks, N' * n_obstacles * delta (N' = waypoints with a margin), so a
-total risk bound Delta of the paper holds with delta = Delta / (N' * n_obstacles); the code's
-uniform delta = 0.005 is that allocation for its own Delta.
-
-`check_path` is independent of both formulations (the MILP's faces and big-M, the QCQP's circles):
-it measures distances to the true rectangles with plain geometry.
+What a feasible path is, and its cost (its Euclidean length), is defined once, by the checker
+``path_check.check_path``, which is independent of this module's margins and of both models.
 """
 
 from __future__ import annotations
@@ -44,8 +39,6 @@ from .instances import SplitSizes, atomic_write_text, make_instance_set
 
 SUFFIX = ".json"
 START, GOAL = (0.0, 0.0), (1.0, 1.0)
-#: cost and geometry tolerance of the checker: SCIP's feasibility tolerance is 1e-6 per row
-TOL = 1e-5
 
 
 @dataclass(frozen=True)
@@ -56,9 +49,12 @@ class MapSpec:
     side_min: float
     side_max: float
     # Obstacles centred this close to the goal (or the start) are dropped. The code's cleanDist is
-    # 0.1, but the goal is the last waypoint and must keep the largest margin m_N (0.115 at N = 20)
-    # from every rectangle: 0.2 leaves 0.2 - 0.053 (half a diagonal of the code's squares).
-    clear: float = 0.2
+    # 0.1, but the goal ends the last segment, and the QCQP view keeps it sqrt((r + m_{N-1})^2 +
+    # L^2 / 4) from each obstacle's centre (path_models: r the circle's radius, L the longest move):
+    # 0.252 for the code's squares at N = 20 and 18 obstacles (r = 0.053, m = 0.187, L = 0.150),
+    # 0.255 for the smoke maps at N = 8 (r = 0.071, m = 0.102, L = 0.375). At 0.2, 5 of the 20
+    # committed code test maps (made with 0.2) have no QCQP path for that reason.
+    clear: float = 0.26
 
     def tag(self) -> str:
         return f"path rectangles n={self.n_obstacles} side=[{self.side_min},{self.side_max}] clear={self.clear}"
@@ -79,7 +75,7 @@ class PlanSpec:
     step: float = 0.5  # x_{k+1} = x_k + step * u_k
     directions: int = 50  # linearisation of the length [50]
     sigma2: float = 1e-4  # P_k = k * sigma2 * I [coVarX = coVarY = 1e-4]
-    delta: float = 0.005  # risk per (waypoint, obstacle) [chance_constraint 0.005]
+    risk_bound: float = 0.005  # Delta: the whole path's collision risk [chance_constraint 0.005]
 
     @property
     def u_max(self) -> float:
@@ -90,9 +86,14 @@ class PlanSpec:
         """The largest move per axis between consecutive waypoints."""
         return self.step * self.u_max
 
-    def margin(self, k: int) -> float:
-        """m_k = Phi^-1(1 - delta) * sqrt(k * sigma2): waypoint k's distance to every obstacle."""
-        return NormalDist().inv_cdf(1 - self.delta) * math.sqrt(k * self.sigma2)
+    def delta(self, n_obstacles: int) -> float:
+        """The risk of one (segment, obstacle) constraint: Delta / (N n_obstacles) (Boole's inequality)."""
+        return self.risk_bound / (self.waypoints * max(n_obstacles, 1))
+
+    def margin(self, k: int, n_obstacles: int) -> float:
+        """Segment k's distance to every obstacle, Phi^-1(1 - delta) sqrt((k + 1) sigma2): a point of
+        segment k has at most the variance (k + 1) sigma2 of its far end."""
+        return NormalDist().inv_cdf(1 - self.delta(n_obstacles)) * math.sqrt((k + 1) * self.sigma2)
 
     def thetas(self) -> np.ndarray:
         return 2 * math.pi * np.arange(self.directions) / self.directions
@@ -175,34 +176,6 @@ def make_path_instances(root: str | os.PathLike, maps: str, seed: int, sizes: Sp
 # ------------------------------------------------------------------------------------ geometry
 
 
-def _seg_point_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    t = 0.0 if not ab.any() else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0, 1))
-    return float(np.linalg.norm(p - (a + t * ab)))
-
-
-def _cross(a, b) -> float:
-    """The z component of the cross product of two plane vectors."""
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
-def inside(p, poly) -> bool:
-    """Whether point p lies in the convex polygon (corners in order, either orientation)."""
-    poly = np.asarray(poly, float)
-    p = np.asarray(p, float)
-    cross = [_cross(poly[(i + 1) % len(poly)] - poly[i], p - poly[i]) for i in range(len(poly))]
-    return all(c >= 0 for c in cross) or all(c <= 0 for c in cross)
-
-
-def distance(p, poly) -> float:
-    """Euclidean distance from point p to the convex polygon (0 inside)."""
-    if inside(p, poly):
-        return 0.0
-    poly = np.asarray(poly, float)
-    p = np.asarray(p, float)
-    return min(_seg_point_dist(p, poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly)))
-
-
 def segment_hits(a, b, poly) -> bool:
     """Whether the segment a-b meets the convex polygon (interior or boundary).
 
@@ -246,68 +219,3 @@ def linear_length(waypoints, spec: PlanSpec) -> float:
 def straight_blocked(m: dict) -> bool:
     """Whether the straight line from start to goal meets an obstacle (a trivial map if not)."""
     return any(segment_hits(m["start"], m["goal"], ob) for ob in m["obstacles"])
-
-
-# ------------------------------------------------------------------------------------- checking
-
-
-@dataclass(frozen=True)
-class PathCheck:
-    """The verdict on a path: ``feasible`` (counted) or the ``reason`` it is not."""
-
-    feasible: bool
-    reason: str = ""
-    length: float = math.nan  # Euclidean length
-    crossings: int = 0  # segments that meet an obstacle (the QCQP view constrains only waypoints)
-
-
-def check_path(m: dict, waypoints, cost: float, spec: PlanSpec) -> PathCheck:
-    """Check a path against the true rectangles, independently of both formulations.
-
-    Feasible when: N + 1 finite waypoints, the first at the start and the last at the goal, every
-    move within the dynamics' bound, waypoint k at least m_k from every rectangle, and ``cost``
-    equal to the objective's linearised length. Crossing segments are counted, not refused.
-    """
-    try:
-        w = np.asarray(waypoints, float)
-    except (TypeError, ValueError):
-        return PathCheck(False, "waypoints are not a list of [x, y] pairs")
-    if w.shape != (spec.waypoints + 1, 2):
-        return PathCheck(False, f"{w.shape[0] if w.ndim else 0} waypoints given, {spec.waypoints + 1} expected")
-    if not np.isfinite(w).all():
-        return PathCheck(False, "a waypoint is not finite")
-    length = float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum())
-    for end, want in (("start", m["start"]), ("goal", m["goal"])):
-        got = w[0] if end == "start" else w[-1]
-        if np.abs(got - np.asarray(want)).max() > TOL:
-            return PathCheck(False, f"does not {end} at {want}: {got.tolist()}", length)
-    moves = np.abs(np.diff(w, axis=0)).max(axis=1)
-    k = int(moves.argmax())
-    if moves[k] > spec.max_move + TOL:
-        return PathCheck(False, f"move {k} is {moves[k]:.6f} per axis, above the bound {spec.max_move:.6f}", length)
-    # Each rectangle's bounding box: a point farther than its margin from the box (a lower bound on
-    # its distance to the rectangle) cannot fail, a segment whose box misses it cannot meet it, so
-    # the exact tests run only where they can matter (the verdicts are the same, many times faster).
-    boxes = [(min(p[0] for p in ob), min(p[1] for p in ob), max(p[0] for p in ob), max(p[1] for p in ob))
-             for ob in m["obstacles"]]
-    for k in range(1, len(w)):
-        mk = spec.margin(k)
-        x, y = float(w[k][0]), float(w[k][1])
-        for i, ob in enumerate(m["obstacles"]):
-            x0, y0, x1, y1 = boxes[i]
-            if math.hypot(max(x0 - x, 0.0, x - x1), max(y0 - y, 0.0, y - y1)) > mk:
-                continue
-            d = distance(w[k], ob)
-            if d < mk - TOL:
-                return PathCheck(False, f"waypoint {k} is {d:.6f} from obstacle {i}, under its margin {mk:.6f}", length)
-    true_cost = linear_length(w, spec)
-    if not (isinstance(cost, (int, float)) and math.isfinite(cost)) or abs(cost - true_cost) > TOL * max(1.0, true_cost):
-        return PathCheck(False, f"cost {cost!r} but the path's linearised length is {true_cost:.6f}", length)
-    def near(k: int, i: int) -> bool:
-        x0, y0, x1, y1 = boxes[i]
-        (ax, ay), (bx, by) = w[k], w[k + 1]
-        return not (max(ax, bx) < x0 or min(ax, bx) > x1 or max(ay, by) < y0 or min(ay, by) > y1)
-
-    crossings = sum(any(near(k, i) and segment_hits(w[k], w[k + 1], ob) for i, ob in enumerate(m["obstacles"]))
-                    for k in range(len(w) - 1))
-    return PathCheck(True, "", length, crossings)

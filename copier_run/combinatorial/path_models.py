@@ -15,42 +15,56 @@ reach past its edges (centres are uniform on it), and a path must be able to go 
 at an edge with its margin. On the unit square, 3 of the first 5 blocked "code" maps (seed 0, N =
 20) had no MILP path at all (SCIP proved infeasibility in presolve) and all had one with the pad;
 0.25 covers an obstacle's reach past an edge (half a diagonal, 0.053) plus the largest margin
-(0.115 at N = 20). The authors' code leaves the waypoints unbounded.
+(0.187 at N = 20 with 18 obstacles; the QCQP's inflated circle reaches 0.252, see below). The
+authors' code leaves the waypoints unbounded.
 
 MILP view (``build_milp``): each rectangle is the intersection of its 4 faces' half-planes
 h_f . p <= b_f (h_f the outward unit normal). Segment k avoids obstacle i when both its endpoints
-lie beyond the same face with their margins: binaries ``z_{k}_{i}_{f}`` with sum_f z >= 1 and
+lie beyond the same face by the segment's margin: binaries ``z_{k}_{i}_{f}`` with sum_f z >= 1 and
 
-    h_f . x_k     >= b_f + m_k     - M (1 - z_{k,i,f})
-    h_f . x_{k+1} >= b_f + m_{k+1} - M (1 - z_{k,i,f})        (m_k = spec.margin(k))
+    h_f . x_k     >= b_f + m_k - M (1 - z_{k,i,f})
+    h_f . x_{k+1} >= b_f + m_k - M (1 - z_{k,i,f})        (m_k = spec.margin(k, n_obstacles))
 
-so a MILP path has N * n_obstacles * 4 binaries and never crosses an obstacle between waypoints.
+Sound for the checker's definition (path_check): the half-plane h_f . p >= b_f + m_k is convex, so
+the whole segment lies in it, and a point beyond a face by m_k is at least m_k from the rectangle
+(the rectangle lies in h_f . p <= b_f). A MILP path has N * n_obstacles * 4 binaries. Each row's
+M is the least that makes it vacuous at z = 0 over the waypoints' box (``_tight_m``, a few units),
+so SCIP's feasibility tolerance, relative to a row's size, stays about 1e-6 of a distance.
 
-QCQP view (``build_qcqp``): each rectangle is enclosed by its circumscribed circle (centre = mean
-of the corners, radius = largest corner distance), and every free waypoint k = 1..N-1 keeps
-(x_k - cx)^2 + (y_k - cy)^2 >= (r_i + m_k)^2, a non-convex (reverse-convex) constraint that SCIP
-handles by spatial branching on x_k and y_k. The goal is fixed, so its constraint is checked when
-the model is built instead (the map generator clears obstacles near the goal). Only waypoints are
-constrained: a QCQP segment may cut through an obstacle (path.check_path counts those crossings).
+QCQP view (``build_qcqp``): each rectangle is enclosed by its circumscribed circle (centre c =
+mean of the corners, radius r = largest corner distance), and every waypoint k keeps
+
+    (x_k - cx)^2 + (y_k - cy)^2 >= (r + m_k)^2 + L^2 / 4        (L = sqrt(2) spec.max_move)
+
+a non-convex (reverse-convex) constraint that SCIP handles by spatial branching on x_k and y_k.
+Sound for the segments, not only the waypoints (the chord bound): a segment no longer than L whose
+two ends are at least R' = sqrt(R^2 + L^2 / 4) from c stays at least R from c, since if its
+closest point to c is inside it, at distance h, one end is within L / 2 of that point along the
+segment, so R'^2 <= h^2 + L^2 / 4, i.e. h >= R. With R = r + m_k for the segments k - 1 and k
+that meet at x_k (m_k >= m_{k-1}), every point of both is at least m_k from the circle, hence
+from the rectangle inside it. Every move is at most spec.max_move per axis, so at most L long.
+The start and the goal are fixed and keep segment 0's and segment N-1's radius (the map generator
+clears obstacles near both; where it does not, the QCQP has no path).
 
 Variable names are stable (``x_k``, ``y_k``, ``d_k``, ``z_k_i_f``), so an oracle target is a
 {name: value} dict (nodesel.RankedNodesel) and the views exchange solutions (Algorithm 2):
 
 * MILP -> QCQP, ``qcqp_target(waypoints, spec)``: the waypoints' x_k, y_k values. A MILP path is
-  QCQP-feasible only where its waypoints also clear the circles (a circle is larger than its
-  rectangle); the QCQP oracle uses the values as a target, not as a solution.
+  QCQP-feasible only where its waypoints also clear the inflated circles (a circle is larger than
+  its rectangle); the QCQP oracle uses the values as a target, not as a solution.
 * QCQP -> MILP, ``milp_target(m, waypoints, spec)``: the x_k, y_k values plus, for each (segment k,
   obstacle i), z = 1 on the face with the largest min(slack at x_k, slack at x_{k+1}),
-  slack = h_f . x - b_f - m, and 0 on the others. For a MILP path the chosen face is satisfied at
+  slack = h_f . x - b_f - m_k, and 0 on the others. For a MILP path the chosen face is satisfied at
   both ends (the MILP's own face is a candidate), so the target is a feasible MILP assignment. A
-  QCQP path may have no such face for a pair (a segment that crosses the obstacle, or one that
-  rounds a corner with both ends clear of the circle but of no single face); ``complete_milp`` runs
+  QCQP path may have no such face for a pair (a segment that rounds a corner, clear of the circle
+  but beyond no single face); ``complete_milp`` runs
   the MILP with the oracle selector on the target, so SCIP follows the target's face choices where
   it can and finds a feasible MILP path (the demonstration) near it within a node budget.
 
-Costs: every solve reports cost = path.linear_length(waypoints). That equals the objective whenever
-each d_k is tight (at any LP optimum); an incumbent found by a heuristic may leave slack in some
-d_k, and tightening it gives a feasible solution with exactly that cost, never a higher one.
+Costs: every solve reports cost = path.linear_length(waypoints), the models' objective. That
+equals the objective whenever each d_k is tight (at any LP optimum); an incumbent found by a
+heuristic may leave slack in some d_k, and tightening it gives a feasible solution with exactly
+that cost, never a higher one. The runs count a path's Euclidean length, measured by the checker.
 """
 
 from __future__ import annotations
@@ -66,15 +80,18 @@ from .experiment import DoesNotFit
 from .nodesel import RankedNodesel, solve_with_selector
 from .path import PlanSpec, linear_length
 
-#: the big-M of the authors' code (PuLPpSulu.py: self.__M = 10000)
-BIG_M = 1e4
+#: None: each face row's own tight big-M (``build_milp``); the authors' code uses 1e4 for all
+#: (PuLPpSulu.py: self.__M = 10000), under which SCIP's relative feasibility tolerance (1e-6 of a
+#: row's size, about 1e4) lets a waypoint sit up to 0.01 inside its margin: measured 3.5e-4 inside
+#: on a committed map (test_012), which the checker refuses
+BIG_M = None
 #: free waypoints' coordinates live in [LO, HI] (see the module docstring)
 LO, HI = -0.25, 1.25
 _XY_NAME = re.compile(r"^(?:t_)?([xy])_(\d+)$")  # SCIP names transformed variables t_<name>
 
 __all__ = [
     "BIG_M", "DoesNotFit", "PathSolution", "QcqpFeatures", "assignment_to_waypoints", "branched_names", "build_milp",
-    "build_qcqp", "best_faces", "circle", "complete_milp", "faces", "gurobi_milp", "milp_target", "qcqp_target",
+    "build_qcqp", "best_faces", "qcqp_radius2", "circle", "complete_milp", "faces", "gurobi_milp", "milp_target", "qcqp_target",
     "solve_milp_scip", "solve_qcqp_scip", "waypoints_of",
 ]
 
@@ -151,41 +168,57 @@ def _info(model: Model, **extra) -> dict:
     return {"rows": model.getNConss(), "columns": model.getNVars(), **extra}
 
 
-def build_milp(m: dict, spec: PlanSpec, seed: int = 0, big_m: float = BIG_M) -> tuple[Model, dict]:
-    """The MILP view (module docstring); info = {binaries, rows, columns, obstacles, waypoints}."""
+def _tight_m(h, rhs: float, box) -> float:
+    """The least M for which h . p >= rhs - M holds over the whole box (x0, x1, y0, y1): rhs minus
+    the smallest h . p on it (a corner), so z = 0 leaves the row slack and no looser."""
+    x0, x1, y0, y1 = box
+    low = min(h[0] * x0, h[0] * x1) + min(h[1] * y0, h[1] * y1)
+    return max(rhs - low, 0.0)
+
+
+def build_milp(m: dict, spec: PlanSpec, seed: int = 0, big_m: float | None = BIG_M) -> tuple[Model, dict]:
+    """The MILP view (module docstring); info = {binaries, rows, columns, obstacles, waypoints}.
+    ``big_m`` None: each face row's own tight M over the waypoints' box (``_tight_m``)."""
     model = _scip_model(f"milp_{m.get('name', '')}", seed)
     x, y, _ = _waypoints_and_cost(model, m, spec)
-    n = spec.waypoints
+    n, n_obs = spec.waypoints, len(m["obstacles"])
+    box = {k: (x[k].getLbOriginal(), x[k].getUbOriginal(), y[k].getLbOriginal(), y[k].getUbOriginal()) for k in x}
     binaries = 0
     for i, ob in enumerate(m["obstacles"]):
         fs = faces(ob)
         for k in range(n):
+            mk = spec.margin(k, n_obs)
             z = [model.addVar(f"z_{k}_{i}_{f}", vtype="B") for f in range(len(fs))]
             binaries += len(z)
             model.addCons(quicksum(z) >= 1, name=f"side_{k}_{i}")
             for f, (h, b) in enumerate(fs):
                 for j in (k, k + 1):
-                    model.addCons(h[0] * x[j] + h[1] * y[j] >= b + spec.margin(j) - big_m * (1 - z[f]),
+                    M = _tight_m(h, b + mk, box[j]) if big_m is None else big_m
+                    model.addCons(h[0] * x[j] + h[1] * y[j] >= b + mk - M * (1 - z[f]),
                                   name=f"face_{k}_{i}_{f}_{j - k}")
     return model, _info(model, binaries=binaries, obstacles=len(m["obstacles"]), waypoints=n)
 
 
-def build_qcqp(m: dict, spec: PlanSpec, seed: int = 0) -> tuple[Model, dict]:
-    """The QCQP view (module docstring); info = {quadratic, rows, columns, obstacles, waypoints}.
+def qcqp_radius2(r: float, spec: PlanSpec, k: int, n_obstacles: int) -> float:
+    """Waypoint k's squared distance to a circle's centre: (r + m_k)^2 + L^2 / 4 (the chord bound of
+    the module docstring; m_k is segment k's margin, the larger of the two segments at x_k)."""
+    L = math.sqrt(2) * spec.max_move
+    return (r + spec.margin(k, n_obstacles)) ** 2 + L * L / 4
 
-    Raises ValueError when the fixed goal (or start) is inside an enlarged circle: no path exists.
-    """
+
+def build_qcqp(m: dict, spec: PlanSpec, seed: int = 0) -> tuple[Model, dict]:
+    """The QCQP view (module docstring); info = {quadratic, rows, columns, obstacles, waypoints}."""
     model = _scip_model(f"qcqp_{m.get('name', '')}", seed)
     x, y, _ = _waypoints_and_cost(model, m, spec)
-    n = spec.waypoints
+    n, n_obs = spec.waypoints, len(m["obstacles"])
     quadratic = 0
     for i, ob in enumerate(m["obstacles"]):
         c, r = circle(ob)
-        for k, p in ((0, m["start"]), (n, m["goal"])):
-            if math.dist(p, c) < r + spec.margin(k):
-                raise ValueError(f"map {m.get('name') or '?'}: waypoint {k} {p} is within obstacle {i}'s circle plus margin")
-        for k in range(1, n):
-            model.addCons((x[k] - c[0]) ** 2 + (y[k] - c[1]) ** 2 >= (r + spec.margin(k)) ** 2, name=f"circ_{k}_{i}")
+        # the fixed start and goal too (segment 0's and N-1's radius): a goal inside an inflated
+        # circle makes the model infeasible, found by SCIP's presolve (no path, not an error)
+        for k in range(n + 1):
+            model.addCons((x[k] - c[0]) ** 2 + (y[k] - c[1]) ** 2 >= qcqp_radius2(r, spec, min(k, n - 1), n_obs),
+                          name=f"circ_{k}_{i}")
             quadratic += 1
     return model, _info(model, quadratic=quadratic, obstacles=len(m["obstacles"]), waypoints=n)
 
@@ -218,13 +251,15 @@ def qcqp_target(waypoints, spec: PlanSpec) -> dict[str, float]:
 
 def best_faces(m: dict, waypoints, spec: PlanSpec) -> dict[tuple[int, int], tuple[int, float]]:
     """{(segment k, obstacle i): (face, slack)}: the face with the largest min(slack at x_k, slack
-    at x_{k+1}), slack = h.x - b - m_j; its slack is >= 0 exactly when both ends clear that face."""
+    at x_{k+1}), slack = h.x - b - m_k; its slack is >= 0 exactly when both ends clear that face."""
     w = np.asarray(waypoints, float)
     out = {}
+    n_obs = len(m["obstacles"])
     for i, ob in enumerate(m["obstacles"]):
         fs = faces(ob)
         for k in range(spec.waypoints):
-            slack = [min(h @ w[k] - b - spec.margin(k), h @ w[k + 1] - b - spec.margin(k + 1)) for h, b in fs]
+            mk = spec.margin(k, n_obs)
+            slack = [min(h @ w[k] - b - mk, h @ w[k + 1] - b - mk) for h, b in fs]
             best = int(np.argmax(slack))
             out[(k, i)] = (best, float(slack[best]))
     return out
@@ -251,7 +286,7 @@ def _solution(model: Model, spec: PlanSpec, nodes: int, seconds: float) -> PathS
 
 
 def complete_milp(m: dict, spec: PlanSpec, target: dict[str, float], node_budget: int,
-                  seed: int = 0, big_m: float = BIG_M) -> tuple[list[list[float]] | None, float | None, int]:
+                  seed: int = 0, big_m: float | None = BIG_M) -> tuple[list[list[float]] | None, float | None, int]:
     """Run the MILP with the oracle selector on `target` (e.g. milp_target of a QCQP path).
 
     Returns (waypoints, cost, nodes) of SCIP's best MILP path within the budget (None, None, nodes
@@ -265,7 +300,7 @@ def complete_milp(m: dict, spec: PlanSpec, target: dict[str, float], node_budget
 
 
 def solve_milp_scip(m: dict, spec: PlanSpec, node_budget: int | None, seed: int = 0,
-                    time_limit: float | None = None, big_m: float = BIG_M) -> PathSolution:
+                    time_limit: float | None = None, big_m: float | None = BIG_M) -> PathSolution:
     """SCIP's default node selection on the MILP at `node_budget` (the stand-in for the paper's Gurobi)."""
     model, _ = build_milp(m, spec, seed, big_m)
     if time_limit is not None:  # CPU seconds, as MVC's labels: a label depends less on the machine's load
@@ -285,7 +320,7 @@ def solve_qcqp_scip(m: dict, spec: PlanSpec, node_budget: int | None, seed: int 
     return _solution(model, spec, res.nodes, res.seconds)
 
 
-def gurobi_milp(m: dict, spec: PlanSpec, node_budget: int, seed: int = 0, big_m: float = BIG_M) -> PathSolution:
+def gurobi_milp(m: dict, spec: PlanSpec, node_budget: int, seed: int = 0, big_m: float | None = BIG_M) -> PathSolution:
     """Gurobi on the same MILP (single thread, NodeLimit = node_budget); raises DoesNotFit when
     gurobipy's size-limited licence (about 2000 rows and columns) refuses the model."""
     from .gurobi_solve import solve

@@ -3,11 +3,15 @@
 The run itself (rounds, records, resume) is :mod:`experiment`; this module says what the family's
 instances (maps of ``env.maps``), labels (SCIP's best MILP path within ``env.label_time_limit``
 CPU seconds), views (``milp`` and ``qcqp``, both learning SCIP node selection), baselines
-(``scip``: SCIP's own node selection on the MILP at the MILP's budget; ``gurobi``) and solution
-files are. A solution file is ``{"map", "method", "waypoints", "cost", ...}``; every path is checked
-by ``path.check_path`` (plain geometry on the true rectangles, independent of both formulations)
-before it is written or read back. A path that fails the check is kept as infeasible, with the
-reason, and counted as such, never as a cost.
+(SCIP's own node selection: ``scip`` on the MILP at the MILP's budget, ``scip_qcqp`` on the QCQP
+at the QCQP's budget, ``scip_sum`` on the MILP at both views' budgets added, the nodes CoPiEr
+Final spends; ``gurobi`` on the MILP at the MILP's budget) and solution files are. A solution file
+is ``{"map", "method", "waypoints", "cost", ...}``; every path is judged by
+``path_check.check_path`` (the one definition of a feasible path, exact geometry on the true
+rectangles, independent of both formulations) before it is written or read back, and its cost is
+the checker's length. A path that fails is recorded as infeasible with the reason (its waypoints
+are not written): it cannot win an exchange (``cotrain.better`` ranks an infeasible result
+last), teach a view or be part of Final.
 """
 
 from __future__ import annotations
@@ -19,18 +23,21 @@ from pathlib import Path
 
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import path as pathlib_
+from copier_run.combinatorial import path_check
 from copier_run.combinatorial.bnb_view import BnbView
 from copier_run.combinatorial.cotrain import Result
 from copier_run.combinatorial.experiment import CombPlan, check_common, check_ranknet
 from copier_run.errors import ConfigError, RunError
 
-COLUMNS = ["round", "split", "map", "method", "objective", "nodes", "seconds", "gap", "crossings"]
+COLUMNS = ["round", "split", "map", "method", "objective", "nodes", "seconds", "gap"]
 #: what each run method trains, and how its views are taught
 METHODS = {
     "copier": (("milp", "qcqp"), "cotrain"),
     "single": (("milp", "qcqp"), "none"),  # MILP (DAgger), QCQP (DAgger)
     "retrospective": (("milp", "qcqp"), "self"),  # each view imitating its own best paths
-    "scip": ((), "none"),
+    "scip": ((), "none"),  # the solver on the MILP at the MILP's budget
+    "scip_qcqp": ((), "none"),  # the solver on the QCQP at the QCQP's budget
+    "scip_sum": ((), "none"),  # the solver on the MILP at both budgets added (CoPiEr Final's nodes)
     "gurobi": ((), "none"),
 }
 
@@ -48,7 +55,8 @@ class Map:
 
 
 def plan_spec(env) -> pathlib_.PlanSpec:
-    return pathlib_.PlanSpec(waypoints=env.waypoints, directions=env.directions, sigma2=env.sigma2, delta=env.delta)
+    return pathlib_.PlanSpec(waypoints=env.waypoints, directions=env.directions, sigma2=env.sigma2,
+                             risk_bound=env.risk_bound)
 
 
 def scale_name(env) -> str:
@@ -68,9 +76,11 @@ def make_path_plan(cfg) -> CombPlan:
         if not lo <= env[key] <= hi:
             raise ConfigError(f"env.{key}", env[key], f"must lie in [{lo}, {hi}]")
     check_common(cfg, "map")
-    if not (math.isfinite(env.delta) and 0 < env.delta < 0.5):
-        raise ConfigError("env.delta", env.delta, "must lie in (0, 0.5): a risk per constraint")
+    if not (math.isfinite(env.risk_bound) and 0 < env.risk_bound < 0.5):
+        raise ConfigError("env.risk_bound", env.risk_bound, "must lie in (0, 0.5): the whole path's collision risk")
     for key, hi in (("sigma2", 1.0), ("big_m", 1e9)):
+        if key == "big_m" and env[key] is None:  # each row's own tight M (path_models.build_milp)
+            continue
         if not (math.isfinite(env[key]) and 0 < env[key] <= hi):
             raise ConfigError(f"env.{key}", env[key], f"must lie in (0, {hi:g}]")
     for name in ("milp_learner", "qcqp_learner"):
@@ -127,16 +137,17 @@ def check_cache(plan: CombPlan) -> None:
 # ------------------------------------------------------------------------------ paths, checked
 
 
-def checked(inst: Map, method: str, waypoints, cost, spec: pathlib_.PlanSpec, nodes: int, seconds: float,
+def checked(inst: Map, method: str, waypoints, spec: pathlib_.PlanSpec, nodes: int, seconds: float,
             reason: str = "") -> Result:
-    """A Result whose path passed `path.check_path`; otherwise an infeasible one with the reason."""
+    """A Result whose path passed `path_check.check_path`, its cost the checker's length; otherwise
+    an infeasible one (no path, no cost) with the reason."""
     if waypoints is None:
         return Result(inst.name, method, None, None, nodes, seconds, {"reason": reason or "no feasible path found"})
-    verdict = pathlib_.check_path(inst.m, waypoints, cost, spec)
+    w = [[float(x), float(y)] for x, y in waypoints]
+    verdict = path_check.check_path(inst.m, w, None, spec)
     if not verdict.feasible:
         return Result(inst.name, method, None, None, nodes, seconds, {"reason": verdict.reason})
-    w = [[float(x), float(y)] for x, y in waypoints]
-    return Result(inst.name, method, float(cost), w, nodes, seconds, {"crossings": verdict.crossings})
+    return Result(inst.name, method, verdict.length, w, nodes, seconds)
 
 
 def _decoder(spec: pathlib_.PlanSpec):
@@ -144,11 +155,8 @@ def _decoder(spec: pathlib_.PlanSpec):
 
     def decode(inst: Map, res, method: str) -> Result:
         if res.assignment is None:
-            return checked(inst, method, None, None, spec, res.nodes, res.seconds)
-        # The cost of a path is its linearised length: an incumbent may leave slack in some d_k,
-        # and tightening it is feasible, so SCIP's objective is never below this (path_models).
-        w = pm.assignment_to_waypoints(res.assignment, spec)
-        return checked(inst, method, w, pathlib_.linear_length(w, spec), spec, res.nodes, res.seconds)
+            return checked(inst, method, None, spec, res.nodes, res.seconds)
+        return checked(inst, method, pm.assignment_to_waypoints(res.assignment, spec), spec, res.nodes, res.seconds)
 
     return decode
 
@@ -167,17 +175,18 @@ def faces_hold(m: dict, waypoints, spec: pathlib_.PlanSpec, tol: float = 1e-6) -
 def label_folder(plan: CombPlan) -> Path:
     """Labels depend on the planning model as well as the map: one folder per model."""
     env = plan.cfg.env
-    return plan.data / f"labels_n{env.waypoints}_d{env.directions}_s{env.sigma2:g}_r{env.delta:g}_m{env.big_m:g}"
+    big_m = "tight" if env.big_m is None else f"{env.big_m:g}"
+    return plan.data / f"labels_n{env.waypoints}_d{env.directions}_s{env.sigma2:g}_risk{env.risk_bound:g}_m{big_m}"
 
 
-def _label_one(map_path: str, out: str, spec_kwargs: dict, big_m: float, time_limit: float) -> None:
+def _label_one(map_path: str, out: str, spec_kwargs: dict, big_m: float | None, time_limit: float) -> None:
     """Solve one map's MILP with SCIP within `time_limit` CPU seconds and write its label (a worker)."""
     from copier_run.combinatorial import path_models as pm
 
     inst = Map.read(Path(map_path))
     spec = pathlib_.PlanSpec(**spec_kwargs)
     sol = pm.solve_milp_scip(inst.m, spec, node_budget=None, seed=0, time_limit=time_limit, big_m=big_m)
-    r = checked(inst, "label", sol.waypoints, sol.cost, spec, sol.nodes, sol.seconds)
+    r = checked(inst, "label", sol.waypoints, spec, sol.nodes, sol.seconds)
     record = {"map": inst.name, "method": "label", "waypoints": r.solution, "cost": r.objective,
               "reason": r.extra.get("reason", ""), "nodes": sol.nodes, "seconds": round(sol.seconds, 4),
               "time_limit": time_limit}
@@ -208,7 +217,8 @@ class PathProblem:
             return p.exists() and json.loads(p.read_text()).get("time_limit") == limit
 
         todo = [m for m in maps if not current(out_of[m.name])]
-        kwargs = {"waypoints": spec.waypoints, "directions": spec.directions, "sigma2": spec.sigma2, "delta": spec.delta}
+        kwargs = {"waypoints": spec.waypoints, "directions": spec.directions, "sigma2": spec.sigma2,
+                  "risk_bound": spec.risk_bound}
         if todo:
             from joblib import Parallel, delayed
 
@@ -255,9 +265,13 @@ class PathProblem:
 
         cfg, env = plan.cfg, plan.cfg.env
         spec, method = plan_spec(env), cfg.method.value
-        solve = pm.solve_milp_scip if method == "scip" else pm.gurobi_milp
-        sol = solve(inst.m, spec, node_budget=env.milp_node_budget, seed=cfg.seed, big_m=env.big_m)
-        return checked(inst, method, sol.waypoints, sol.cost, spec, sol.nodes, sol.seconds)
+        if method == "scip_qcqp":
+            sol = pm.solve_qcqp_scip(inst.m, spec, node_budget=env.qcqp_node_budget, seed=cfg.seed)
+        else:
+            solve = pm.gurobi_milp if method == "gurobi" else pm.solve_milp_scip
+            budget = env.milp_node_budget + (env.qcqp_node_budget if method == "scip_sum" else 0)
+            sol = solve(inst.m, spec, node_budget=budget, seed=cfg.seed, big_m=env.big_m)
+        return checked(inst, method, sol.waypoints, spec, sol.nodes, sol.seconds)
 
     def write_solution(self, plan: CombPlan, path: Path, inst: Map, r: Result) -> None:
         record = {"map": inst.name, "method": r.method, "waypoints": r.solution, "cost": r.objective,
@@ -275,17 +289,17 @@ class PathProblem:
         if d["cost"] is None:  # a recorded failure stays one
             return Result(inst.name, method, None, None, nodes, seconds, {"reason": d.get("reason", "")})
         spec = plan_spec(plan.cfg.env)
-        verdict = pathlib_.check_path(inst.m, d["waypoints"], d["cost"], spec)
+        verdict = path_check.check_path(inst.m, d["waypoints"], d["cost"], spec)
         if not verdict.feasible:
             raise ValueError(f"the path fails the check: {verdict.reason}")
-        return Result(inst.name, method, float(d["cost"]), d["waypoints"], nodes, seconds, {"crossings": verdict.crossings})
+        return Result(inst.name, method, float(d["cost"]), d["waypoints"], nodes, seconds)
 
     def row(self, r: Result, rnd: int, split: str, best: dict[str, float]) -> dict:
         b = best.get(r.instance)
         gap = (r.objective - b) / b if r.feasible and b else float("nan")
         return {"round": rnd, "split": split, "map": r.instance, "method": r.method,
                 "objective": r.objective if r.feasible else float("nan"), "nodes": r.nodes,
-                "seconds": round(r.seconds, 4), "gap": gap, "crossings": r.extra.get("crossings", "")}
+                "seconds": round(r.seconds, 4), "gap": gap}
 
 
 PATH = PathProblem()

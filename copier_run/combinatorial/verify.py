@@ -2,8 +2,9 @@
 
 A run's CSV is a function of its solution files (``seed_<n>.solutions/round_<r>/<method>/<name>.json``)
 and its instance set's labels; each solution file is re-checked by the family's independent checker
-when it is read (a cover that misses an edge, an objective that is not the cover's size, a waypoint
-inside an obstacle, a cost that is not the path's length, a file that is not JSON). The rows a run
+when it is read (a cover that misses an edge, an objective that is not the cover's size, a path
+segment within its risk margin of an obstacle, a cost that is not the path's length as
+``path_check`` measures it, a file that is not JSON). The rows a run
 must hold are known from its plan: the labelled rows (round 0), each round's batch x views, and the
 test instances x (views + ``final``), or the baseline's test rows (less the instances the solver's
 licence skipped, listed in the metadata).
