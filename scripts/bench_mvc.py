@@ -3,9 +3,12 @@
 1. ``results/bench/nodesel.csv`` (selector, instance, nodes, seconds): SCIP's default node selection
    and the RankNet selector (policy mode, trained by DAgger on separate graphs) on the same
    100-200-vertex ER(0.15) vertex-cover ILPs at the same node budget; their nodes per second.
-2. ``results/bench/s2v.csv`` (vertices, edges, seconds, cover): one greedy S2V-DQN cover (an
-   untrained network: the cost of acting does not depend on the weights) on graphs of 100, 200
-   and 500 vertices.
+2. ``results/bench/s2v.csv`` (measure, value, unit): S2V-DQN's training throughput at 100-200
+   vertices with the shipped graph_learner settings (configs/graph_learner/s2v.yaml): gradient
+   updates per second (each a batch of agent and demonstration transitions and its n-step targets),
+   episodes per second of batched epsilon-greedy play and of random warm-up play, and one greedy
+   cover's seconds at 100, 200 and 500 vertices (an untrained network: the cost of acting does not
+   depend on the weights).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import argparse
 import csv
 import sys
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import networkx as nx
@@ -31,40 +35,69 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--graphs", type=int, default=10, help="benchmark graphs (100-200 vertices)")
     p.add_argument("--train", type=int, default=4, help="DAgger training graphs")
     p.add_argument("--budget", type=int, default=100, help="node budget per solve")
+    p.add_argument("--updates", type=int, default=100, help="S2V-DQN gradient updates timed")
+    p.add_argument("--s2v-only", action="store_true", help="only the S2V-DQN part")
     p.add_argument("--out", type=Path, default=Path("results/bench"))
     a = p.parse_args(argv)
     th.set_num_threads(1)
-    rows = []
-    train = [graph(100 + 25 * i, 10_000 + i) for i in range(a.train)]
-    targets = [mvc.cover_to_assignment(G, mvc.solve_scip(G, node_limit=2000).cover) for G in train]
-    net = nodesel.dagger([lambda G=G: mvc.build_ilp(G)[0] for G in train], targets, a.budget, passes=2).ranknet
-    for i in range(a.graphs):
-        G = graph(100 + (i * 100) // max(a.graphs - 1, 1), i)
-        for name in ("scip_default", "ranknet"):
-            sel = nodesel.RankedNodesel("policy", ranknet=net) if name == "ranknet" else None
-            res = nodesel.solve_with_selector(mvc.build_ilp(G)[0], sel, a.budget, 0)
-            mvc.check_cover(G, mvc.assignment_to_cover(res.assignment))
-            rows.append({"selector": name, "instance": f"er_{G.number_of_nodes()}_{i}", "nodes": res.nodes,
-                         "seconds": round(res.seconds, 4), "objective": res.objective})
     a.out.mkdir(parents=True, exist_ok=True)
-    with open(a.out / "nodesel.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    rate = {s: sum(r["nodes"] for r in rows if r["selector"] == s) / sum(r["seconds"] for r in rows if r["selector"] == s)
-            for s in ("scip_default", "ranknet")}
-    print(f"nodes/s: scip_default {rate['scip_default']:.1f}, ranknet {rate['ranknet']:.1f} "
-          f"(ratio {rate['ranknet'] / rate['scip_default']:.2f})")
-    learner = s2v.S2VLearner()
+    if not a.s2v_only:  # the node selector part
+        rows = []
+        train = [graph(100 + 25 * i, 10_000 + i) for i in range(a.train)]
+        targets = [mvc.cover_to_assignment(G, mvc.solve_scip(G, node_limit=2000).cover) for G in train]
+        net = nodesel.dagger([lambda G=G: mvc.build_ilp(G)[0] for G in train], targets, a.budget, passes=2).ranknet
+        for i in range(a.graphs):
+            G = graph(100 + (i * 100) // max(a.graphs - 1, 1), i)
+            for name in ("scip_default", "ranknet"):
+                sel = nodesel.RankedNodesel("policy", ranknet=net) if name == "ranknet" else None
+                res = nodesel.solve_with_selector(mvc.build_ilp(G)[0], sel, a.budget, 0)
+                mvc.check_cover(G, mvc.assignment_to_cover(res.assignment))
+                rows.append({"selector": name, "instance": f"er_{G.number_of_nodes()}_{i}", "nodes": res.nodes,
+                             "seconds": round(res.seconds, 4), "objective": res.objective})
+        with open(a.out / "nodesel.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        rate = {s: sum(r["nodes"] for r in rows if r["selector"] == s) / sum(r["seconds"] for r in rows if r["selector"] == s)
+                for s in ("scip_default", "ranknet")}
+        print(f"nodes/s: scip_default {rate['scip_default']:.1f}, ranknet {rate['ranknet']:.1f} "
+              f"(ratio {rate['ranknet'] / rate['scip_default']:.2f})")
+    from omegaconf import OmegaConf
+
+    gl = OmegaConf.load(Path(__file__).resolve().parents[1] / "configs/graph_learner/s2v.yaml")
+    keys = {f.name for f in fields(s2v.S2VConfig)} - {"lr", "gamma", "seed"}
+    learner = s2v.S2VLearner(s2v.S2VConfig(lr=gl.learning_rate, **{k: gl[k] for k in keys}))
+    train = [graph(100 + (i * 100) // 14, 20_000 + i) for i in range(15)]
+    for G in train[:5]:
+        learner.add_demonstrations(G, mvc.solve_scip(G, node_limit=200).cover)
+    insts = [s2v.prepare(G, learner.config.msg_scale) for G in train]
     srows = []
+
+    def row(measure, value, unit):
+        srows.append({"measure": measure, "value": round(value, 4), "unit": unit})
+        print(f"s2v {measure}: {value:.3f} {unit}")
+
+    tick = time.perf_counter()
+    learner._play(insts, 20, 1.0)
+    row("random play (warm-up), 100-200 vertices", 20 / (time.perf_counter() - tick), "episodes/s")
+    tick = time.perf_counter()
+    learner._play(insts, learner.config.play_episodes, 0.5)
+    row(f"epsilon-greedy play ({learner.config.play_episodes} at once), 100-200 vertices",
+        learner.config.play_episodes / (time.perf_counter() - tick), "episodes/s")
+    tick = time.perf_counter()
+    for _ in range(a.updates):
+        learner._update(0)
+    row("gradient updates, 100-200 vertices", a.updates / (time.perf_counter() - tick), "updates/s")
+    tick = time.perf_counter()
+    learner.warmed_up = True
+    learner.train(train, a.updates)  # updates with the shipped play schedule, no model selection
+    row("training (updates with play), 100-200 vertices", a.updates / (time.perf_counter() - tick), "updates/s")
     for n in (100, 200, 500):
         G = graph(n, n)
         tick = time.perf_counter()
         order = learner.greedy_cover(G)
-        sec = time.perf_counter() - tick
         mvc.check_cover(G, set(order))
-        srows.append({"vertices": n, "edges": G.number_of_edges(), "seconds": round(sec, 4), "cover": len(order)})
-        print(f"s2v cover of {n} vertices / {G.number_of_edges()} edges: {sec:.2f} s")
+        row(f"one greedy cover, {n} vertices / {G.number_of_edges()} edges", time.perf_counter() - tick, "s")
     with open(a.out / "s2v.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(srows[0]))
         w.writeheader()

@@ -17,6 +17,7 @@ from copier_run.combinatorial.s2v import (
     large_margin_loss,
     make_batch,
     n_step_returns,
+    padded,
     prepare,
 )
 
@@ -35,16 +36,6 @@ def covers_every_edge(G, cover):
         if u not in cover and v not in cover:
             return False
     return True
-
-
-def random_order_cover_size(G, rng):
-    """Add a uniformly random vertex with an uncovered edge until every edge is covered."""
-    cover = set()
-    while True:
-        cand = sorted({w for u, v in G.edges() if u not in cover and v not in cover for w in (u, v)})
-        if not cand:
-            return len(cover)
-        cover.add(cand[rng.integers(len(cand))])
 
 
 def brute_force_min_cover(G):
@@ -102,10 +93,19 @@ def test_demonstration_order_and_stored_returns():
         demonstration_order(G, {0})  # edge 3-4 uncovered
     with pytest.raises(ValueError):
         demonstration_order(G, {0, 3, 99})
-    # stored demonstration transitions: rewards -1 (reward_scale 1), n = 5, gamma = 1 -> returns -2, -1, terminal
+    # stored demonstration transitions on the 4-vertex path: rewards -1/4, n = 2, gamma = 1 -> n-step returns
+    # -1/2, -1/4, both ending the episode; Monte-Carlo returns the same here (two steps)
     learner = S2VLearner(S2VConfig(seed=0))
     learner.add_demonstrations(P, {1, 2})
-    assert [(tr.t, tr.ret, tr.boot) for tr in learner.demos] == [(0, -2.0, -1), (1, -1.0, -1)]
+    assert [(tr.t, tr.ret, tr.boot, tr.mc) for tr in learner.demos] == [(0, -0.5, -1, -0.5), (1, -0.25, -1, -0.25)]
+    # a longer demonstration: the star 0-{1..5} plus the path 6-7-8-9-10 (11 vertices), cover {0, 7, 9}
+    H = nx.Graph([(0, i) for i in range(1, 6)] + [(6, 7), (7, 8), (8, 9), (9, 10)])
+    learner.clear_demonstrations()
+    assert learner.add_demonstrations(H, {0, 7, 9}) == [0, 7, 9]
+    r = 1 / 11
+    assert [(tr.t, tr.boot) for tr in learner.demos] == [(0, 2), (1, -1), (2, -1)]
+    assert np.allclose([tr.ret for tr in learner.demos], [-2 * r, -2 * r, -r])
+    assert np.allclose([tr.mc for tr in learner.demos], [-3 * r, -2 * r, -r])
 
 
 def test_lambda_demo_and_epsilon_schedules():
@@ -113,9 +113,9 @@ def test_lambda_demo_and_epsilon_schedules():
     assert learner.lambda_demo(0) == pytest.approx(0.2)
     assert learner.lambda_demo(10) == pytest.approx(0.2 / 1.5)  # 0.2 / (1 + 10 * 0.05)
     assert learner.epsilon() == pytest.approx(1.0)
-    learner.env_steps = 500
+    learner.updates = 500
     assert learner.epsilon() == pytest.approx(0.525)  # halfway from 1.0 to 0.05
-    learner.env_steps = 5000
+    learner.updates = 5000
     assert learner.epsilon() == pytest.approx(0.05)
 
 
@@ -131,30 +131,37 @@ def test_sparse_message_passing_equals_dense(msg_scale):
     cover = np.zeros(9, dtype=bool)
     cover[[2, 5]] = True
     b = make_batch([(inst, cover)])
-    mu = torch.randn(9, 4, generator=torch.Generator().manual_seed(0))
     # dense residual adjacency, built edge by edge: only edges with neither end in the cover
     A = torch.zeros(9, 9)
     for u, v in G.edges():
         if not cover[u] and not cover[v]:
             A[u, v] = A[v, u] = 1.0
-    assert torch.allclose(aggregate(b, mu), inst.weight * A @ mu, atol=1e-6)
-    assert torch.equal(b.deg.squeeze(1), A.sum(1))
+    cand = [v for v in range(9) if A[v].sum() > 0]  # the batch's rows: the residual graph's vertices
+    assert b.local.tolist() == cand
+    mu = torch.randn(len(cand), 4, generator=torch.Generator().manual_seed(0))
+    Ac = A[cand][:, cand]
+    assert torch.allclose(aggregate(b, mu), inst.weight * Ac @ mu, atol=1e-6)
+    assert torch.equal(b.deg.squeeze(1), Ac.sum(1))
+    covered = sum(1 for u, v in G.edges() if cover[u] or cover[v])
+    assert torch.allclose(b.aux, torch.tensor([[2 / 9, covered / G.number_of_edges()]]))
 
-    # the whole embedding against a dense structure2vec written from the paper's formula
+    # the whole network against a dense structure2vec over all 9 vertices, written from the paper's formula with
+    # x_v = [v in S]: theta1's x-term only reaches vertices in S, whose embeddings no candidate sees, so the
+    # reference keeps theta1's bias alone
     torch.manual_seed(1)
-    net = S2VNet(embed_dim=8, rounds=3)
+    net = S2VNet(embed_dim=8, rounds=3, reg_hidden=5)
     w = inst.weight
-    x = torch.from_numpy(cover.astype(np.float32)).unsqueeze(1)
     deg = A.sum(1, keepdim=True)
     m = torch.zeros(9, 8)
     with torch.no_grad():
         th4 = torch.relu(net.theta4.weight.T * w)  # (1, p): relu(theta4 w), the same on every edge
         for _ in range(3):
-            m = torch.relu(net.theta1(x) + (w * A @ m) @ net.theta2.weight.T + (deg * th4) @ net.theta3.weight.T)
-        pooled = m.sum(0, keepdim=True)
-        h = torch.cat([(pooled @ net.theta6.weight.T).expand(9, -1), m @ net.theta7.weight.T], dim=1)
-        q_dense = net.theta5(torch.relu(h)).squeeze(1)
-        assert torch.allclose(net(b), q_dense, atol=1e-5)
+            m = torch.relu(net.theta1 + (w * A @ m) @ net.theta2.weight.T + (deg * th4) @ net.theta3.weight.T)
+        pooled = m[cand].sum(0, keepdim=True)  # pooled over the residual graph
+        h = torch.relu(net.theta6(torch.cat([pooled.expand(9, -1), m], dim=1)))
+        aux = torch.tensor([[2 / 9, covered / G.number_of_edges()]]).expand(9, -1)
+        q_dense = net.theta5(torch.cat([h, aux], dim=1)).squeeze(1)
+        assert torch.allclose(net(b), q_dense[cand], atol=1e-5)
 
 
 def test_block_diagonal_batch_equals_separate_forwards():
@@ -164,9 +171,12 @@ def test_block_diagonal_batch_equals_separate_forwards():
     m1, m2 = np.zeros(15, dtype=bool), np.zeros(11, dtype=bool)
     m1[[0, 4]] = True
     with torch.no_grad():
-        both = net(make_batch([(g1, m1), (g2, m2)]))
-        assert torch.allclose(both[:15], net(make_batch([(g1, m1)])), atol=1e-5)
-        assert torch.allclose(both[15:], net(make_batch([(g2, m2)])), atol=1e-5)
+        bb = make_batch([(g1, m1), (g2, m2)])
+        both = padded(net(bb), bb)
+        b1, b2 = make_batch([(g1, m1)]), make_batch([(g2, m2)])
+        assert torch.allclose(both[0], padded(net(b1), b1)[0], atol=1e-5)
+        assert torch.allclose(both[1, :11], padded(net(b2), b2)[0], atol=1e-5)
+        assert torch.isinf(both[1, 11:]).all() and torch.isinf(both[0, [0, 4]]).all()
 
 
 def test_greedy_cover_is_valid():
@@ -197,7 +207,9 @@ def test_one_forward_per_added_vertex():
     G = nx.erdos_renyi_graph(80, 0.15, seed=4)
     order = greedy_cover(net, G)
     assert len(calls) == len(order) > 0
-    assert all(n == 80 for n in calls)  # each forward scores every vertex
+    # each forward scores the candidates: at first every vertex with an edge, then fewer as edges get covered
+    assert calls[0] == sum(1 for v in G if G.degree(v) > 0)
+    assert all(a >= b for a, b in zip(calls, calls[1:])) and calls[-1] >= 2
     calls.clear()
     greedy_cover(net, nx.empty_graph(10))
     assert calls == []
@@ -206,20 +218,7 @@ def test_one_forward_per_added_vertex():
 # --------------------------------------------------------------------------------------------------- learning
 
 
-def test_training_beats_random_order():
-    sizes = np.random.default_rng(0).integers(20, 31, size=30)
-    train = [nx.erdos_renyi_graph(int(n), 0.15, seed=i) for i, n in enumerate(sizes)]
-    held_out = [nx.erdos_renyi_graph(25, 0.15, seed=1000 + i) for i in range(20)]
-    rng = np.random.default_rng(5)
-    random_mean = np.mean([np.mean([random_order_cover_size(G, rng) for _ in range(10)]) for G in held_out])
-    learner = S2VLearner(S2VConfig(lr=1e-3, eps_steps=400, target_every=100, seed=0))
-    learner.train(train, 1500)
-    learned = [learner.greedy_cover(G) for G in held_out]
-    assert all(covers_every_edge(G, set(o)) for G, o in zip(held_out, learned))
-    learned_mean = np.mean([len(o) for o in learned])
-    # measured: random order 18.54; learned 13.2, 13.15, 13.2 with seeds 0, 1, 2 (after 600 steps: 13.45, 13.25,
-    # 13.4); on these graphs the optimum (SCIP) averages 13.15 and greedy by residual degree 13.75.
-    assert learned_mean < random_mean - 2.0, (learned_mean, random_mean)
+# (that training beats greedy max-degree against SCIP's optimum: tests/test_s2v_learning.py)
 
 
 def test_behaviour_cloning_reproduces_optimal_demonstrations():
@@ -236,7 +235,7 @@ def test_behaviour_cloning_reproduces_optimal_demonstrations():
             for v in order:  # vertex v has index v: the graphs are labelled 0..11
                 with torch.no_grad():
                     b = make_batch([(inst, mask)])
-                    q = learner.net(b).masked_fill(~b.candidate, float("-inf"))
+                    q = padded(learner.net(b), b)
                 hit += int(torch.argmax(q)) == v
                 total += 1
                 mask[v] = True
@@ -259,18 +258,18 @@ def test_demonstrations_enter_dqn_training():
     covers = [brute_force_min_cover(G) for G in graphs]
 
     def run(k):
-        learner = S2VLearner(S2VConfig(seed=0, lr=1e-3, demo_c=20.0, learn_start=10**9))  # demonstrations only
+        # demonstrations only: no warm-up, no play
+        learner = S2VLearner(S2VConfig(seed=0, lr=1e-3, demo_c=20.0, warmup_episodes=0, play_episodes=0))
         for G, S in zip(graphs, covers):
             learner.add_demonstrations(G, S)
         learner.train(graphs, 300, k=k)
         trs = learner.demos
         b = make_batch([(tr.inst, np.isin(np.arange(tr.inst.n), tr.order[: tr.t])) for tr in trs])
         with torch.no_grad():
-            q = learner.net(b).masked_fill(~b.candidate, float("-inf"))
-        qpad = torch.full((len(trs), 12), float("-inf"))  # every graph has 12 vertices: row g = state g
-        qpad[b.graph_index, torch.arange(len(q)) % 12] = q
+            qpad = padded(learner.net(b), b)  # every graph has 12 vertices: row g = state g
         expert = torch.tensor([int(tr.order[tr.t]) for tr in trs])
-        je = large_margin_loss(qpad, torch.isfinite(qpad), expert, 0.8).mean().item()
+        # in vertices: Q is in units of 1/n (reward -1/12 per vertex), so J_E * 12
+        je = 12 * large_margin_loss(qpad, torch.isfinite(qpad), expert, 0.8 / 12).mean().item()
         accuracy = (qpad.argmax(dim=1) == expert).float().mean().item()
         return je, accuracy
 
@@ -286,8 +285,10 @@ def test_demonstrations_enter_dqn_training():
 
 def _small_run(seed):
     graphs = [nx.erdos_renyi_graph(15, 0.2, seed=i) for i in range(5)]
-    learner = S2VLearner(S2VConfig(seed=seed, batch_size=16, demo_batch_size=8, learn_start=16, target_every=20))
+    learner = S2VLearner(S2VConfig(seed=seed, batch_size=16, demo_batch_size=8, warmup_episodes=5, play_episodes=1,
+                                   target_every=20, select_every=40))
     learner.add_demonstrations(graphs[0], brute_force_min_cover(graphs[0]))
+    learner.set_validation(graphs[3:], [len(brute_force_min_cover(G)) for G in graphs[3:]])
     stats = learner.train(graphs, 120, k=1)
     return learner, stats
 
@@ -302,7 +303,7 @@ def test_save_load_round_trip(tmp_path):
     with torch.no_grad():
         assert torch.equal(learner.net(b), loaded.net(b))
         assert torch.equal(learner.target(b), loaded.target(b))
-    assert loaded.env_steps == learner.env_steps == 120
+    assert loaded.updates == learner.updates == 120
     assert loaded.greedy_cover(G) == learner.greedy_cover(G)
 
 

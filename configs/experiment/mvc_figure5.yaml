@@ -5,8 +5,8 @@
 # (`make reproduce-mvc` adds gurobi when gurobipy is installed.)
 # Departures from the defaults, to fit about an hour on 2 cores (measured: README, "Minimum vertex cover"):
 # - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120);
-# - S2V-DQN: 1000 DQN steps per round (default 2000), epsilon annealed over the run's 4000 steps
-#   (default 20000, which would leave epsilon near 0.8 at the end of so short a run).
+# - S2V-DQN: 300 DQN updates per round (default 2000), epsilon annealed over the run's 1200 updates
+#   (default 10000); with model selection every 100 updates on the 30 validation graphs.
 # The graphs and their labels live beside the records (results/mvc/100-200/instances_0) and are
 # committed with them, so the committed run can be re-checked without relabelling.
 defaults:
@@ -20,8 +20,8 @@ env:
   best_time_limit: 20
   data_dir: results/mvc
 graph_learner:
-  steps_per_round: 1000
-  eps_steps: 4000
+  steps_per_round: 300
+  eps_steps: 1200
 results_dir: results
 seed: 0
 quiet: false

@@ -1,15 +1,27 @@
-# S2V-DQN with demonstrations (copier_run/combinatorial/s2v.py); the original code's settings.
+# S2V-DQN with demonstrations (copier_run/combinatorial/s2v.py documents each key). The original code's
+# settings (Dai et al. 2017, Hanjun-Dai/graph_comb_opt, code/s2v_mvc) unless a comment says otherwise;
+# the departures were measured on the committed 100-200 validation graphs (README, "The graph view").
 embed_dim: 64
 rounds: 5
+reg_hidden: 32
+msg_scale: mean_degree  # ours (the paper: unit); s2v.py says why
 learning_rate: 0.0001
-batch_size: 64
-n_step: 5
+batch_size: 48          # + demo_batch_size = the original's 64 transitions per update
+demo_batch_size: 16     # DQfD's demonstration share of an update
+n_step: 2
 target_every: 1000
-eps_start: 1.0
-eps_end: 0.05
-eps_steps: 20000
-margin: 0.8
-demo_c: 0.2
+eps_start: 0.1          # DQfD's small epsilon: training starts from the cloned policy, not from scratch
+eps_end: 0.01
+eps_steps: 10000        # updates
+buffer_size: 50000
+warmup_episodes: 100    # random play before the first update (the original: 1000; the budget)
+play_every: 10
+play_episodes: 2        # per bout (the original: 10; the budget at 100-200 vertices)
+select_every: 100       # updates between validation scores; the best network is kept (the original: 300)
+margin: 0.8             # DQfD (Hester et al. 2018), in vertices
+demo_c: 1.0             # DQfD's lambda_2 = 1 (0.2 let behaviour cloning drift: validation 1.030 vs 1.013)
 demo_decay: 0.05
-steps_per_round: 2000
-bc_steps: 20            # gradient steps of behaviour cloning on the labelled covers (round 0)
+bc_lr: 0.001
+grad_clip: 10.0         # ours
+steps_per_round: 2000   # DQN updates per co-training round
+bc_steps: 500           # behaviour cloning steps on the labelled covers (round 0)

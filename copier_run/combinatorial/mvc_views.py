@@ -13,7 +13,7 @@ becomes a Result: an invalid cover raises, it is never a number.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import networkx as nx
@@ -49,13 +49,16 @@ class GraphView:
     def __init__(self, cfg, seed: int, steps_per_round: int, bc_steps: int):
         from copier_run.combinatorial import s2v
 
-        self.learner = s2v.S2VLearner(s2v.S2VConfig(
-            embed_dim=cfg.embed_dim, rounds=cfg.rounds, lr=cfg.learning_rate, batch_size=cfg.batch_size,
-            n_step=cfg.n_step, target_every=cfg.target_every, eps_start=cfg.eps_start, eps_end=cfg.eps_end,
-            eps_steps=cfg.eps_steps, margin=cfg.margin, demo_c=cfg.demo_c, demo_decay=cfg.demo_decay, seed=seed,
-        ))
+        # every graph_learner key but the two round budgets is the learner's, under its name (lr: learning_rate)
+        keys = {f.name for f in fields(s2v.S2VConfig)} - {"lr", "gamma", "seed"}
+        self.learner = s2v.S2VLearner(s2v.S2VConfig(lr=cfg.learning_rate, seed=seed, **{k: cfg[k] for k in keys}))
         self.steps_per_round, self.bc_steps = steps_per_round, bc_steps
         self.graphs: list[nx.Graph] = []  # every graph seen in training (RL episodes draw from them)
+
+    def set_validation(self, pairs: list[tuple[Graph, list[int]]]) -> None:
+        """The run's validation graphs and their labels: model selection keeps the network with the
+        smallest mean cover / label on them (the one a round starts from included)."""
+        self.learner.set_validation([inst.G for inst, _ in pairs], [len(cover) for _, cover in pairs])
 
     def pretrain(self, labelled: list[tuple[Graph, list[int]]]) -> None:
         for inst, cover in labelled:
@@ -88,7 +91,9 @@ class GraphView:
         import torch as th
 
         state = th.load(path, weights_only=False)
+        val = self.learner.val  # set by the run before or after loading: the validation set is the run's
         self.learner, self.graphs = state["learner"], state["graphs"]
+        self.learner.val = self.learner.val or val
 
 
 def _decode_cover(inst: Graph, res: nodesel.SolveResult, method: str) -> Result:
