@@ -64,7 +64,7 @@ reproduce-control: install
 	$(MAKE) table-control fig-control
 
 # Minimum vertex cover (Section 6.2, Figure 5). The smoke run takes a few minutes on 2 cores.
-MVC_METHODS := copier,single,retrospective,scip,approx
+MVC_METHODS := copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
 smoke-mvc: install
 	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=mvc experiment=mvc_smoke method=$(MVC_METHODS) \
 	    results_dir=results/runs/mvc-smoke
@@ -80,14 +80,16 @@ reproduce-mvc: install
 bench-mvc: install
 	$(PY) scripts/bench_mvc.py --out results/bench
 
+# Figure 5's table and the claims table (results/tables/mvc.{md,csv}, mvc_claims.{md,csv}).
 table-mvc: install
 	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables
+	$(PY) scripts/comb_claims.py --family mvc --results results --out results/tables
 
 fig-mvc: install
 	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables --figure results/figures/mvc.png
 
 # Risk-aware path planning (Section 6.3). The smoke run takes a few minutes on 2 cores.
-PATH_METHODS := copier,single,retrospective,scip
+PATH_METHODS := copier,single,retrospective,scip,scip_qcqp,scip_sum
 smoke-path: install
 	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=path_planning experiment=path_smoke method=$(PATH_METHODS) \
 	    results_dir=results/runs/path-smoke
@@ -108,6 +110,7 @@ bench-path: install
 
 table-path: install
 	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables
+	$(PY) scripts/comb_claims.py --family path_planning --results results --out results/tables
 
 fig-path: install
 	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables --figure results/figures/path.png

@@ -25,8 +25,13 @@ class Method(str, Enum):
     full = "full"  # one policy on the unsplit state: "A + B"
     retrospective = "retrospective"  # combinatorial: each learned view imitating its own best solutions
     scip = "scip"  # combinatorial: SCIP's default node selection at the same node budget (the MILP for paths)
+    scip_qcqp = "scip_qcqp"  # env=path_planning: SCIP's default on the QCQP at the QCQP's node budget
+    scip_sum = "scip_sum"  # env=path_planning: SCIP's default on the MILP at both views' budgets added
     approx = "approx"  # env=mvc: the 2-approximation (a floor)
     gurobi = "gurobi"  # combinatorial: Gurobi at the same node budget (optional gurobipy, size-limited licence)
+    oracle = "oracle"  # env=mvc: SCIP with the oracle node selector (the label its target) at the same node budget
+    greedy = "greedy"  # env=mvc: greedy max-degree (the simplest method that does the graph view's job)
+    greedy_pruned = "greedy_pruned"  # env=mvc: greedy max-degree, then its redundant vertices removed
 
 
 class ExchangeMode(str, Enum):
@@ -123,8 +128,8 @@ class PathEnvConfig:
     waypoints: int = 20  # N segments from start to goal
     directions: int = 50  # linearisation of the path length
     sigma2: float = 1e-4  # position covariance grows by sigma2 * I per step
-    delta: float = 0.005  # risk per (waypoint, obstacle) constraint
-    big_m: float = 1e4  # the MILP's disjunctions
+    risk_bound: float = 0.005  # Delta: the whole path's collision risk, split over its constraints (Boole)
+    big_m: Optional[float] = None  # the MILP's disjunctions; None: each row's tight M (1e4 lets margins slip 0.01)
     milp_node_budget: int = 500  # branch-and-bound nodes per MILP solve (the code: 500)
     qcqp_node_budget: int = 5000  # spatial branch-and-bound nodes per QCQP solve (the code: 5000)
     instance_seed: int = 0
@@ -138,22 +143,33 @@ class PathEnvConfig:
 
 @dataclass
 class S2VConfig:
-    """The graph view: S2V-DQN (Khalil et al. 2017) with demonstrations (DQfD)."""
+    """The graph view: S2V-DQN (Dai, Khalil et al. 2017) with demonstrations (DQfD); copier_run.combinatorial.s2v
+    documents each key (its S2VConfig, where ``learning_rate`` is ``lr``)."""
 
     embed_dim: int = 64
     rounds: int = 5  # structure2vec message-passing rounds T
+    reg_hidden: int = 32  # the Q-head's hidden ReLU layer
+    msg_scale: str = "mean_degree"  # message weight: mean_degree (1 / mean degree) or unit (the paper's 1)
     learning_rate: float = 1e-4
-    batch_size: int = 64
-    n_step: int = 5
-    target_every: int = 1000
+    batch_size: int = 64  # agent transitions per update
+    demo_batch_size: int = 32  # demonstration transitions per update
+    n_step: int = 2
+    target_every: int = 1000  # updates between target-network refreshes
     eps_start: float = 1.0
     eps_end: float = 0.05
-    eps_steps: int = 20_000
-    margin: float = 0.8  # DQfD large-margin loss
+    eps_steps: int = 10_000  # updates over which epsilon decays
+    buffer_size: int = 50_000  # agent replay capacity (transitions)
+    warmup_episodes: int = 1000  # random-play episodes before the first update
+    play_every: int = 10  # updates between bouts of play
+    play_episodes: int = 10  # epsilon-greedy episodes per bout
+    select_every: int = 300  # updates between validation scores (the best network is kept; 0 = off)
+    margin: float = 0.8  # DQfD large-margin loss, in vertices
     demo_c: float = 0.2  # demonstration weight c / (1 + k * decay) in round k
     demo_decay: float = 0.05
-    steps_per_round: int = 2000  # DQN steps per co-training round
-    bc_steps: int = 20  # gradient steps of behaviour cloning on the labelled covers (round 0)
+    bc_lr: float = 1e-3  # behaviour cloning's learning rate
+    grad_clip: float = 10.0  # max gradient norm per update (0 = off)
+    steps_per_round: int = 2000  # DQN updates per co-training round
+    bc_steps: int = 500  # gradient steps of behaviour cloning on the labelled covers (round 0)
 
 
 @dataclass

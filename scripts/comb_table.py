@@ -38,9 +38,13 @@ LABELS = {
         (("scip", "scip"), "SCIP (same node budget)"),
         (("gurobi", "gurobi"), "Gurobi (same node budget)"),
         (("approx", "approx"), "2-approximation"),
+        (("oracle", "oracle"), "Oracle node selection (same node budget)"),
+        (("greedy", "greedy"), "Greedy max-degree"),
+        (("greedy_pruned", "greedy_pruned"), "Greedy max-degree, redundant vertices removed"),
     ],
     "path_planning": [
         (("copier", "final"), "CoPiEr Final"),
+        (("scip_sum", "scip_sum"), "SCIP on the MILP (both views' budgets, as CoPiEr Final)"),
         (("copier", "milp"), "MILP (CoPiEr)"),
         (("copier", "qcqp"), "QCQP (CoPiEr)"),
         (("single", "final"), "non-CoPiEr Final (DAgger)"),
@@ -50,6 +54,7 @@ LABELS = {
         (("retrospective", "milp"), "MILP (Retrospective Imitation)"),
         (("retrospective", "qcqp"), "QCQP (Retrospective Imitation)"),
         (("scip", "scip"), "SCIP on the MILP (same node budget)"),
+        (("scip_qcqp", "scip_qcqp"), "SCIP on the QCQP (same node budget)"),
         (("gurobi", "gurobi"), "Gurobi on the MILP (same node budget)"),
     ],
 }
@@ -68,7 +73,7 @@ def load(results: Path, family: str = "mvc") -> pd.DataFrame:
     wrong, and nothing is tabled (exit 1): a table is never built from damage, nor from fewer runs
     than there are."""
     from copier_run.combinatorial import verify
-    from copier_run.errors import DamagedError
+    from copier_run.errors import DamagedError, RunError
 
     frames, errors, cache = [], [], {}
     stems = sorted({p.with_suffix("") for pattern in ("*/*/seed_*.csv", "*/*/seed_*.json") for p in (results / family).glob(pattern)})
@@ -79,8 +84,8 @@ def load(results: Path, family: str = "mvc") -> pd.DataFrame:
             if meta.get("status") != "complete":
                 raise DamagedError(f"{csv_path}: partial run: {meta_path.name} has status {meta.get('status')!r}, not 'complete'")
             v = verify.check(plan, meta, cache)
-        except DamagedError as exc:
-            errors.append(str(exc))
+        except RunError as exc:  # DamagedError, or an instance set the code no longer generates (ConfigError)
+            errors.append(f"{stem}: {exc}" if not isinstance(exc, DamagedError) else str(exc))
             continue
         if v.missing:
             errors.append(f"{v.missing[0]}: missing; rerun the run to solve that test instance again")

@@ -2,6 +2,7 @@
 hidden: [64, 64, 64]    # the original code; the paper says a 2-layer network
 learning_rate: 0.001
 epochs: 50
-patience: 5
+patience: 5             # early stopping on the validation instances' oracle pairs (pair loss)
 beta: 0.3
-passes: 2
+passes: 2               # DAgger passes per round; the round keeps the best of its starting model and
+                        # each pass's model by pair accuracy on those pairs (bnb_view.select_model)

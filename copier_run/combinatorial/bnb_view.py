@@ -6,6 +6,15 @@ solution) -> {variable name: value}`` (a demonstration mapped to the oracle's ta
 ``decode(instance, SolveResult, method) -> Result`` (SCIP's best solution mapped back and checked
 by code independent of the solver). ``extra_features`` is the node-feature hook of
 ``nodesel.RankedNodesel`` (the QCQP view's state-variable bounds along the node's path).
+
+Model selection: each ``train`` (round 0's pretraining and every round's DAgger) ends by keeping,
+of the model the call started from and each DAgger pass's RankNet, the one that ranks the
+validation instances' oracle pairs best (:func:`select_model`: the share of pairs whose good node
+scores above the other; ties go to the later candidate). Those pairs are collected once per run,
+so this costs one forward pass per candidate; budgeted solves of the validation instances would be
+the real objective but cost about 5 s each at 100-200 nodes (150 s per candidate for 30 graphs).
+The starting model is a candidate, so a round never makes the view worse on validation by this
+measure. Without validation pairs (``env.sizes.validation=0``) the last pass's model is kept.
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ class BnbView:
         self.examples = None  # DAgger's aggregated pairs, over passes and rounds
         self.val: tuple[list, list] = ([], [])
         self.val_examples = None  # the validation set's oracle pairs, collected once
+        self.selection: list[dict] = []  # per train call: the candidates' validation pair accuracy, which was kept
 
     def _builders(self, insts: list):
         return [lambda i=i: self.build(i) for i in insts]
@@ -48,7 +58,11 @@ class BnbView:
                              extra_features=self.extra_features, val_examples=self.val_examples)
         if out is None:  # every solve ended at the root (tiny instances): nothing to rank, keep the model
             return
-        self.model, self.examples, self.val_examples = out.ranknet, out.examples, out.val_examples
+        start = [self.model] if self.model is not None else []
+        kept, accuracy = select_model(start + list(out.models), out.val_examples)
+        self.selection.append({"accuracy": accuracy, "kept": kept, "start_kept": bool(start) and kept == 0})
+        self.model = (start + list(out.models))[kept]
+        self.examples, self.val_examples = out.examples, out.val_examples
 
     def set_validation(self, pairs: list[tuple[Any, Any]]) -> None:
         self.val = (self._builders([i for i, _ in pairs]), [self.to_target(i, s) for i, s in pairs])
@@ -76,7 +90,7 @@ class BnbView:
         import torch as th
 
         with open(path, "wb") as f:
-            th.save({"model": self.model}, f)
+            th.save({"model": self.model, "selection": self.selection}, f)
         with open(pairs_path(path), "wb") as f:
             th.save({"examples": self.examples}, f)
 
@@ -85,12 +99,32 @@ class BnbView:
 
         state = th.load(path, weights_only=False)
         self.model = state["model"]
+        self.selection = state.get("selection", [])
         if "examples" in state:  # one file holding both (models saved before the split)
             self.examples = state["examples"]
         elif pairs_path(path).exists():
             self.examples = th.load(pairs_path(path), weights_only=False)["examples"]
         else:  # only the model (e.g. committed for a test): solving works, DAgger starts afresh
             self.examples = None
+
+
+def select_model(candidates: list, val) -> tuple[int, list[float] | None]:
+    """(index of the candidate kept, each candidate's validation pair accuracy): the highest
+    accuracy on ``val``'s pairs, ties to the later candidate; no validation pairs: the last, (None)."""
+    if val is None or not len(val):
+        return len(candidates) - 1, None
+    accuracy = [float(m.pair_accuracy(val.good, val.other)) for m in candidates]
+    return max(range(len(candidates)), key=lambda i: (accuracy[i], i)), accuracy
+
+
+def oracle_solve(model, target: dict, node_budget: int, seed: int) -> nodesel.SolveResult:
+    """SCIP on ``model`` with the oracle node selector (``nodesel`` mode "oracle": a node is good when
+    every branching on its path admits ``target``, the deepest good node is expanded first, else the
+    best bound) at ``node_budget`` nodes: what node selection can do at that budget when it knows
+    the target (method=oracle). No pairs are collected and no model is used; the solve is otherwise
+    the learned views' (same model, seed, budget and SCIP settings)."""
+    sel = nodesel.RankedNodesel("oracle", target=target, seed=seed, collect=False)
+    return nodesel.solve_with_selector(model, sel, node_budget, seed)
 
 
 def pairs_path(path: Path) -> Path:

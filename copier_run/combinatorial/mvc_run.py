@@ -4,20 +4,26 @@ The run itself (rounds, records, resume) is :mod:`experiment`; this module says 
 instances (Erdos-Renyi graphs of ``env.scale``), labels (SCIP's best cover within
 ``env.label_time_limit``; a test graph's best-known objective within ``env.best_time_limit``, each
 with the gap SCIP proved), views (``graph``: S2V-DQN, ``ilp``: learned node selection), baselines
-(``scip``, ``approx``, ``gurobi``) and solution files (``{"graph", "method", "cover",
+(``scip``, ``approx``, ``gurobi``) and anchors (``oracle``: SCIP with the oracle node selector aimed at
+the test graph's label, the best node selection can do at the same node budget; ``greedy``: greedy
+max-degree, the simplest method that does the graph view's job; ``greedy_pruned``: the same, then
+its redundant vertices removed) and solution files (``{"graph", "method", "cover",
 "objective"}``, every cover checked by ``mvc.check_cover``) are.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
+
+import networkx as nx
 
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial import mvc
 from copier_run.combinatorial.cotrain import Result
 from copier_run.combinatorial.experiment import CombPlan, check_common, check_ranknet
-from copier_run.combinatorial.mvc_views import Graph, GraphView, IlpView, gurobi, scip_default, two_approx
+from copier_run.combinatorial.mvc_views import Graph, GraphView, IlpView, checked, gurobi, scip_default, two_approx
 from copier_run.errors import ConfigError
 
 COLUMNS = ["round", "split", "graph", "method", "objective", "nodes", "seconds", "gap"]
@@ -29,6 +35,9 @@ METHODS = {
     "scip": ((), "none"),
     "approx": ((), "none"),
     "gurobi": ((), "none"),
+    "oracle": ((), "none"),
+    "greedy": ((), "none"),
+    "greedy_pruned": ((), "none"),
 }
 
 
@@ -52,8 +61,11 @@ def make_mvc_plan(cfg) -> CombPlan:
         if not lo <= gl[key] <= hi:
             raise ConfigError(f"graph_learner.{key}", gl[key], f"must lie in [{lo}, {hi}]")
     for key, lo, hi in S2V_FLOAT_RANGES:
-        if not (math.isfinite(gl[key]) and lo <= gl[key] <= hi) or (key == "learning_rate" and gl[key] == 0):
-            raise ConfigError(f"graph_learner.{key}", gl[key], f"must lie in {'(' if key == 'learning_rate' else '['}{lo:g}, {hi:g}]")
+        rate = key in ("learning_rate", "bc_lr")  # a step size must be > 0
+        if not (math.isfinite(gl[key]) and lo <= gl[key] <= hi) or (rate and gl[key] == 0):
+            raise ConfigError(f"graph_learner.{key}", gl[key], f"must lie in {'(' if rate else '['}{lo:g}, {hi:g}]")
+    if gl.msg_scale not in S2V_MSG_SCALES:
+        raise ConfigError("graph_learner.msg_scale", gl.msg_scale, f"choose one of {', '.join(S2V_MSG_SCALES)}")
     check_ranknet("ilp_learner", il)
     stem = Path(cfg.results_dir) / "mvc" / env.scale / method / f"seed_{cfg.seed}"
     data = Path(env.data_dir) / env.scale / f"instances_{env.instance_seed}"
@@ -62,12 +74,17 @@ def make_mvc_plan(cfg) -> CombPlan:
 
 
 #: graph_learner (S2V-DQN) integers: (key, lo, hi); beyond these a value is a typo
-S2V_INT_RANGES = (("embed_dim", 1, 4096), ("rounds", 1, 50), ("batch_size", 1, 10**6), ("n_step", 1, 1000),
-                  ("target_every", 1, 10**9), ("eps_steps", 1, 10**9), ("steps_per_round", 0, 10**9),
-                  ("bc_steps", 0, 10**6))
+S2V_INT_RANGES = (("embed_dim", 1, 4096), ("rounds", 1, 50), ("reg_hidden", 1, 4096), ("batch_size", 1, 10**6),
+                  ("demo_batch_size", 0, 10**6), ("n_step", 1, 1000), ("target_every", 1, 10**9),
+                  ("eps_steps", 1, 10**9), ("buffer_size", 1, 10**9), ("warmup_episodes", 0, 10**7),
+                  ("play_every", 1, 10**9), ("play_episodes", 0, 10**6), ("select_every", 0, 10**9),
+                  ("steps_per_round", 0, 10**9), ("bc_steps", 0, 10**6))
 #: graph_learner floats: epsilon is a probability; the learning rate must be > 0 (checked beside)
 S2V_FLOAT_RANGES = (("eps_start", 0.0, 1.0), ("eps_end", 0.0, 1.0), ("learning_rate", 0.0, 1.0),
-                    ("margin", 0.0, 1e6), ("demo_c", 0.0, 1e6), ("demo_decay", 0.0, 1e6))
+                    ("margin", 0.0, 1e6), ("demo_c", 0.0, 1e6), ("demo_decay", 0.0, 1e6), ("bc_lr", 0.0, 1.0),
+                    ("grad_clip", 0.0, 1e9))
+#: graph_learner.msg_scale's choices (s2v.prepare)
+S2V_MSG_SCALES = ("mean_degree", "unit")
 
 
 # ------------------------------------------------------------------------ the graph and label cache
@@ -119,6 +136,46 @@ def check_cache(env, data: Path) -> None:
         if mvc.label_path(p).exists():
             check_label(mvc.label_path(p), g)
     _CHECKED.add(key)
+
+
+# ------------------------------------------------------------------------------------------ anchors
+
+
+def greedy_max_degree(G: nx.Graph) -> list[int]:
+    """Greedy max-degree: take the vertex with the most uncovered edges (ties: the smallest
+    vertex) until every edge is covered; the vertices in the order taken. Written here on purpose,
+    apart from the graph view's code, so the anchor cannot share its faults."""
+    left = {v: set(G.adj[v]) for v in G.nodes()}  # each vertex's uncovered edges, by their other end
+    order = []
+    while True:
+        v = max(left, key=lambda u: (len(left[u]), -u), default=None)
+        if v is None or not left[v]:
+            return order
+        order.append(v)
+        for u in left.pop(v):
+            left[u].discard(v)
+
+
+def prune_redundant(G: nx.Graph, order: list[int]) -> list[int]:
+    """The classic post-step: drop each vertex of a cover whose neighbours are all in the cover
+    (then it covers no edge alone), latest taken first (a late greedy pick covered the fewest
+    new edges). Off in every learned view; only ``method=greedy_pruned`` uses it."""
+    cover = set(order)
+    for v in reversed(order):
+        if all(u in cover for u in G.adj[v]):
+            cover.discard(v)
+    return [v for v in order if v in cover]
+
+
+def oracle(g: Graph, node_budget: int, seed: int) -> Result:
+    """SCIP with the oracle node selector aimed at the graph's label (for a test graph the
+    best-known cover, ``env.best_time_limit``), at the learned views' node budget, model and seed."""
+    from copier_run.combinatorial.bnb_view import oracle_solve
+
+    label = mvc.read_label(mvc.label_path(g.path), g.G)  # re-checked against the graph
+    res = oracle_solve(mvc.build_ilp(g.G, seed)[0], mvc.cover_to_assignment(g.G, label["cover"]), node_budget, seed)
+    cover = mvc.assignment_to_cover(res.assignment) if res.assignment is not None else None
+    return checked(g, "oracle", cover, res.nodes, res.seconds)
 
 
 # --------------------------------------------------------------------------------------- the family
@@ -174,6 +231,14 @@ class MvcProblem:
             return scip_default(g, cfg.env.node_budget, cfg.seed)
         if method == "approx":
             return two_approx(g)
+        if method == "oracle":
+            return oracle(g, cfg.env.node_budget, cfg.seed)
+        if method in ("greedy", "greedy_pruned"):
+            tick = time.perf_counter()
+            cover = greedy_max_degree(g.G)
+            if method == "greedy_pruned":
+                cover = prune_redundant(g.G, cover)
+            return checked(g, method, set(cover), 0, time.perf_counter() - tick)
         return gurobi(g, cfg.env.node_budget, cfg.seed)
 
     def write_solution(self, plan: CombPlan, path: Path, g: Graph, r: Result) -> None:

@@ -258,8 +258,11 @@ class RankedNodesel(Nodesel):
         return min(range(len(nodes)), key=lambda i: (nodes[i].getLowerbound(), nodes[i].getEstimate(), nodes[i].getNumber()))
 
     def _add_nodes(self, new) -> None:
-        feats = self._featurize(new)
         numbers = [n.getNumber() for n in new]
+        if self.ranknet is None and not self.collect:  # the bare oracle: nothing reads features (cheaper)
+            feats = None
+        else:
+            feats = self._featurize(new)
         if self.ranknet is not None:
             scores = self.ranknet.score(feats)  # one forward pass for the batch
         else:  # oracle mode without a model: best bound order for nodecomp
@@ -438,12 +441,14 @@ def solve_with_selector(
 
 @dataclass
 class DaggerResult:
-    """What `dagger` returns: the last RankNet, all aggregated pairs, and per-pass statistics."""
+    """What `dagger` returns: the last RankNet, all aggregated pairs, per-pass statistics, and
+    every pass's RankNet (``models[-1] is ranknet``), the candidates of a caller's model selection."""
 
     ranknet: RankNet
     examples: PairExamples
     val_examples: PairExamples | None
     passes: list[dict] = field(default_factory=list)
+    models: list = field(default_factory=list)
 
 
 def collect_oracle_pairs(builders, targets, node_budget, seed=0, extra_features=None, pass_id=0) -> PairExamples:
@@ -497,7 +502,7 @@ def dagger(
         val = collect_oracle_pairs(val_instances, val_targets, node_budget, seed, extra_features)
     first_pass = int(examples.pass_id.max()) + 1 if examples is not None and len(examples) else 0
     parts = [examples] if examples is not None else []
-    ranknet, stats = None, []
+    ranknet, stats, models = None, [], []
     for p in range(passes):
         pid = first_pass + p
         mode = "oracle" if p == 0 else "mixed"
@@ -531,6 +536,8 @@ def dagger(
                 "total_pairs": len(all_ex),
                 "objectives": objectives,
                 "best_epoch": hist.best_epoch,
+                "val_pair_accuracy": ranknet.pair_accuracy(val.good, val.other) if val is not None and len(val) else None,
             }
         )
-    return DaggerResult(ranknet, all_ex, val, stats)
+        models.append(ranknet)
+    return DaggerResult(ranknet, all_ex, val, stats, models)

@@ -51,13 +51,13 @@ template: |
   logger=csv|tensorboard             also write TensorBoard events beside the CSV
 
   env=mvc (minimum vertex cover, Figure 5):
-  method=copier|single|retrospective|scip|approx|gurobi
+  method=copier|single|retrospective|scip|approx|gurobi|oracle|greedy|greedy_pruned
   env.scale=100-200|200-300|300-400|400-500 env.node_budget=INT env.rounds=INT
   env.label_time_limit=S env.best_time_limit=S env.sizes.<split>=INT exchange.to=worse|both
   graph_learner.demo_c=FLOAT (the demonstrations' weight) graph_learner.bc_steps=INT (round-0 BC steps)
   env=path_planning (risk-aware path planning, Section 6.3):
-  method=copier|single|retrospective|scip|gurobi
+  method=copier|single|retrospective|scip|scip_qcqp|scip_sum|gurobi
   env.maps=code|appendix|smoke env.waypoints=INT env.milp_node_budget=INT env.qcqp_node_budget=INT
-  env.delta=FLOAT env.sigma2=FLOAT env.label_time_limit=S env.sizes.<split>=INT
+  env.risk_bound=FLOAT env.sigma2=FLOAT env.label_time_limit=S env.sizes.<split>=INT
 
   ${hydra.help.footer}
