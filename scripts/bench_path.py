@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     def maps(split, n):
         out, i = [], 0
         while len(out) < n:
-            m = path.make_map(ins.instance_seed(1000, split, i), gen, f"{split}_{i:03d}")
+            m = path.make_map(ins.instance_seed(1000, split, i), gen, spec, f"{split}_{i:03d}")
             if path.straight_blocked(m):
                 out.append(m)
             i += 1

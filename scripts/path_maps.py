@@ -1,7 +1,7 @@
 """Path-planning maps and models, measured: how hard the two map generators and the two views are.
 
 Per generator in path.MAP_SPECS (default: appendix, code), over the first --maps test maps of --seed
-(path.make_map(instances.instance_seed(seed, "test", i), spec)):
+(path.make_map(instances.instance_seed(seed, "test", i), spec, PlanSpec(waypoints=--waypoints))):
 
 * ``record=size`` rows, one per (map, N in --sizes): whether the straight line is blocked, the
   number of obstacles, the MILP's binaries / rows / columns (SCIP's counts of the built model);
@@ -66,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         spec_map = path.MAP_SPECS[gen]
         solved = 0
         for i in range(a.maps):
-            m = {**path.make_map(instances.instance_seed(a.seed, "test", i), spec_map), "name": f"test_{i:03d}"}
+            m = {**path.make_map(instances.instance_seed(a.seed, "test", i), spec_map,
+                                  path.PlanSpec(waypoints=a.waypoints)), "name": f"test_{i:03d}"}
             base = {"generator": gen, "map": i, "obstacles": len(m["obstacles"]), "blocked": path.straight_blocked(m)}
             for n in a.sizes:
                 key = (len(m["obstacles"]), n)

@@ -43,7 +43,8 @@ def mvc_set(tmp_path: Path) -> tuple[Path, Path]:
 
 def path_set(tmp_path: Path) -> tuple[Path, Path]:
     data = tmp_path / "data"
-    P.make_path_instances(data / "smoke" / "instances_0", "smoke", 0, ins.SplitSizes(1, 0, 0, 1))
+    P.make_path_instances(data / "smoke" / "instances_0", "smoke", 0, ins.SplitSizes(1, 0, 0, 1),
+                          P.PlanSpec(waypoints=8))  # experiment=path_smoke's planning model
     return data, data / "smoke" / "instances_0"
 
 

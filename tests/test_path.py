@@ -88,9 +88,9 @@ def test_linear_length_by_hand():
 
 
 def test_maps_are_deterministic_cached_and_obstacles_are_rectangles(tmp_path):
-    sizes = ins.SplitSizes(2, 0, 0, 2)
-    paths = P.make_path_instances(tmp_path / "a", "code", 3, sizes)
-    again = P.make_path_instances(tmp_path / "b", "code", 3, sizes)
+    sizes = ins.SplitSizes(0, 0, 0, 2)  # each map costs a witness solve (path.make_map)
+    paths = P.make_path_instances(tmp_path / "a", "code", 3, sizes, P.PlanSpec(waypoints=8))
+    again = P.make_path_instances(tmp_path / "b", "code", 3, sizes, P.PlanSpec(waypoints=8))
     for p, q in zip(paths["test"], again["test"]):
         assert p.read_text() == q.read_text()
     m = json.loads(paths["test"][1].read_text())
@@ -101,7 +101,7 @@ def test_maps_are_deterministic_cached_and_obstacles_are_rectangles(tmp_path):
         assert math.dist(ob[0], ob[2]) == pytest.approx(0.075 * math.sqrt(2))  # right angles
         centre = [sum(c[0] for c in ob) / 4, sum(c[1] for c in ob) / 4]
         assert math.dist(centre, (1, 1)) >= 0.2 and math.dist(centre, (0, 0)) >= 0.2
-    other = P.make_path_instances(tmp_path / "c", "code", 4, sizes)
+    other = P.make_path_instances(tmp_path / "c", "code", 4, ins.SplitSizes(0, 0, 0, 1), P.PlanSpec(waypoints=8))
     assert other["test"][0].read_text() != paths["test"][0].read_text()
 
 

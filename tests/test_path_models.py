@@ -99,7 +99,7 @@ def test_faces_are_outward_unit_normals_for_either_orientation():
         for (h, b), (wh, wb) in zip(got, want):
             assert h == pytest.approx(wh) and b == pytest.approx(wb)
     # a rotated square from the generator: every corner on or inside every face, the centre strictly inside
-    ob = path.make_map(3, path.MAP_SPECS["code"])["obstacles"][0]
+    ob = path.draw_map(np.random.default_rng(3), path.MAP_SPECS["code"])["obstacles"][0]
     c = np.mean(ob, axis=0)
     for h, b in pm.faces(ob):
         assert np.linalg.norm(h) == pytest.approx(1.0)
@@ -239,7 +239,7 @@ def test_gurobi_matches_scip_on_a_small_map_and_refuses_a_large_one():
     g = pm.gurobi_milp(THREE, SPEC, node_budget=10_000)
     assert check_path(THREE, g.waypoints, None, SPEC).feasible
     assert g.cost == pytest.approx(scip.cost, abs=1e-5)  # both optimal
-    big = {**path.make_map(0, path.MAP_SPECS["code"]), "name": "big"}
+    big = {**path.draw_map(np.random.default_rng(0), path.MAP_SPECS["code"]), "name": "big"}
     with pytest.raises(pm.DoesNotFit, match="big: .* exceed the gurobipy licence"):
         pm.gurobi_milp(big, path.PlanSpec(waypoints=20), node_budget=1)
 

@@ -1,18 +1,24 @@
 """One path-planning problem, one judge: the checker's definition of a feasible path (path_check.py)
 on hand-made paths with hand-computed distances, both views' paths passing it, and an infeasible
-path never winning an exchange or Final."""
+path never winning an exchange or Final; the map generator keeping only maps on which a path
+exists (start and goal clear of their margins, a checked witness path), deterministically per
+(seed, split, index)."""
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
+from scipy.stats import norm  # another implementation of Phi^-1 than the checker's
 
 from copier_run.combinatorial import cotrain, path, path_check
+from copier_run.combinatorial import instances as ins
 from copier_run.combinatorial import path_models as pm
 from copier_run.combinatorial import path_run
 from copier_run.combinatorial.experiment import final_of
+from copier_run.errors import RunError
 
 # One axis-aligned square obstacle [0.4, 0.6]^2 across the diagonal from (0, 0) to (1, 1).
 SQUARE = [[0.4, 0.4], [0.6, 0.4], [0.6, 0.6], [0.4, 0.6]]
@@ -140,3 +146,118 @@ def test_an_infeasible_path_never_wins_an_exchange_nor_final():
         assert demos and all(d is good for d in demos.values()), to
     assert final_of("hand", [bad, good]).solution == around
     assert final_of("hand", [bad]) is None
+
+
+# ------------------------------------------------------------------ the map generator's rejection rule
+
+
+
+def rect_distance(p, rect) -> float:
+    """Distance from point p to a rectangle (corners in order), in the rectangle's own frame: the
+    offsets beyond its half-sides along its two axes (another method than path_check's edges)."""
+    c0, c1, _, c3 = (tuple(map(float, q)) for q in rect)
+    centre = [sum(float(q[j]) for q in rect) / 4 for j in (0, 1)]
+    out = []
+    for e in (c1, c3):
+        axis = (e[0] - c0[0], e[1] - c0[1])
+        length = math.hypot(*axis)
+        along = ((p[0] - centre[0]) * axis[0] + (p[1] - centre[1]) * axis[1]) / length
+        out.append(max(abs(along) - length / 2, 0.0))
+    return math.hypot(*out)
+
+
+def end_margins(plan, n_obstacles) -> tuple[float, float]:
+    """(start's, goal's) margin: segment 0's and segment N-1's, Phi^-1(1 - Delta / (N n)) sqrt((k + 1) sigma2)."""
+    z = norm.isf(plan.risk_bound / (plan.waypoints * n_obstacles))
+    return z * math.sqrt(plan.sigma2), z * math.sqrt(plan.waypoints * plan.sigma2)
+
+
+def hand_ends_clear(m, plan) -> bool:
+    mu0, mu_last = end_margins(plan, len(m["obstacles"]))
+    return all(rect_distance(m["start"], ob) >= mu0 and rect_distance(m["goal"], ob) >= mu_last for ob in m["obstacles"])
+
+
+def test_ends_clear_by_hand():
+    # One box whose left side x = 1.05 is 0.05 from the goal (1, 1). N = 8, one obstacle, total risk
+    # 0.4: 0.05 per segment, Phi^-1(0.95) = 1.644854. Goal's margin (segment 7): 1.644854 sqrt(8 sigma2)
+    # = 0.046524 at sigma2 = 1e-4 (clear), 0.050964 at 1.2e-4 (not clear).
+    m = {"name": "g", "start": [0, 0], "goal": [1, 1], "obstacles": [box(1.05, 0.9, 1.2, 1.1)]}
+    assert path.ends_clear(m, path.PlanSpec(waypoints=8, sigma2=1e-4, risk_bound=0.4)) == ""
+    why = path.ends_clear(m, path.PlanSpec(waypoints=8, sigma2=1.2e-4, risk_bound=0.4))
+    assert why == "the goal is 0.050000 from obstacle 0, under its margin 0.050964"
+    # the start's margin is segment 0's, 1.644854 sqrt(1e-4) = 0.016449: a box whose left side faces
+    # the start 0.015 away is too close, 0.017 away it is not
+    near = {**m, "obstacles": [box(0.015, -0.1, 0.2, 0.1)]}
+    far = {**m, "obstacles": [box(0.017, -0.1, 0.2, 0.1)]}
+    plan = path.PlanSpec(waypoints=8, sigma2=1e-4, risk_bound=0.4)
+    assert path.ends_clear(near, plan) == "the start is 0.015000 from obstacle 0, under its margin 0.016449"
+    assert path.ends_clear(far, plan) == ""
+
+
+def test_a_map_without_a_path_is_rejected_and_one_with_a_path_has_a_checked_witness():
+    # A wall y in [0.45, 0.55] across x in [-3, 4]: 8 moves of at most 0.5 * 3 sqrt2 / 8 = 0.2652 per
+    # axis keep |x| <= 2.12, so every path from y = 0 to y = 1 crosses the wall: no path exists. Its
+    # ends are 0.45 from it, above their margins (at most 3.227 sqrt(8e-4) = 0.0913): only the
+    # witness rule can reject it.
+    wall = {"name": "wall", "start": [0, 0], "goal": [1, 1], "obstacles": [box(-3, 0.45, 4, 0.55)]}
+    assert path.ends_clear(wall, SPEC8) == ""
+    assert path.witness(wall, SPEC8) is None and not path.accepted(wall, SPEC8)
+    w = path.witness(THREE, SPEC8)
+    assert w is not None and path_check.check_path(THREE, w, None, SPEC8).feasible
+    assert path.accepted(THREE, SPEC8)
+
+
+# Large obstacles that may cover the start or the goal (no clearing): about half the draws fail rule 1.
+CROWDED = path.MapSpec(6, 0.3, 0.3, clear=0.0)
+
+
+def test_generated_maps_have_start_and_goal_clear_of_their_margins(monkeypatch, tmp_path):
+    monkeypatch.setitem(path.MAP_SPECS, "crowded", CROWDED)
+    sizes = ins.SplitSizes(2, 2, 1, 4)
+    sets = path.make_path_instances(tmp_path / "a", "crowded", 5, sizes, SPEC8)
+    rejected_first = 0
+    for split, paths in sets.items():
+        for i, p in enumerate(paths):
+            m = path.read_map(p)
+            assert m["obstacles"] and hand_ends_clear(m, SPEC8), p.name
+            first = path.draw_map(np.random.default_rng(ins.instance_seed(5, split, i)), CROWDED)
+            if not hand_ends_clear(first, SPEC8):  # the stream's first draw fails: a later one was kept
+                rejected_first += 1
+                assert m["obstacles"] != first["obstacles"], p.name
+    assert rejected_first >= 2  # the rule was exercised (a generator that kept every draw fails above)
+
+
+def test_maps_are_a_function_of_seed_split_and_index_and_a_grown_split_keeps_its_first_maps(monkeypatch, tmp_path):
+    monkeypatch.setitem(path.MAP_SPECS, "crowded", CROWDED)
+    small = path.make_path_instances(tmp_path / "small", "crowded", 7, ins.SplitSizes(1, 1, 0, 2), SPEC8)
+    grown = path.make_path_instances(tmp_path / "grown", "crowded", 7, ins.SplitSizes(2, 2, 1, 4), SPEC8)
+    for split in ins.SPLITS:
+        for p, q in zip(small[split], grown[split]):
+            assert p.read_bytes() == q.read_bytes(), p.name
+    # each map is make_map of its own (seed, split, index) stream, whatever else the set holds
+    for split, i in (("test", 3), ("labelled", 1)):
+        m = path.make_map(ins.instance_seed(7, split, i), CROWDED, SPEC8, ins.instance_name(split, i))
+        assert path.read_map(grown[split][i]) == m
+    # another seed gives other maps
+    other = path.make_path_instances(tmp_path / "other", "crowded", 8, ins.SplitSizes(0, 0, 0, 1), SPEC8)
+    assert other["test"][0].read_bytes() != small["test"][0].read_bytes()
+
+
+def test_a_cache_of_the_old_generator_or_another_planning_model_is_refused(tmp_path):
+    sizes = ins.SplitSizes(1, 0, 0, 1)
+    spec = path.MAP_SPECS["smoke"]
+    # the old generator: every draw kept, tagged with the obstacles' numbers only
+    ins.make_instance_set(tmp_path / "old", sizes, lambda s: path.draw_map(np.random.default_rng(s), spec),
+                          path.write_map, path.SUFFIX, 0, tag=spec.tag())
+    with pytest.raises(ins.InstanceSetMismatch, match="tag"):
+        path.make_path_instances(tmp_path / "old", "smoke", 0, sizes, SPEC8)
+    path.make_path_instances(tmp_path / "new", "smoke", 0, sizes, SPEC8)
+    with pytest.raises(ins.InstanceSetMismatch, match="N=10"):
+        path.make_path_instances(tmp_path / "new", "smoke", 0, sizes, path.PlanSpec(waypoints=10))
+
+
+def test_the_generator_gives_up_with_one_line_when_no_draw_can_be_accepted(monkeypatch):
+    # a 3 x 3 square centred in the unit square covers both the start and the goal on every draw
+    monkeypatch.setattr(path, "MAX_DRAWS", 5)
+    with pytest.raises(RunError, match="map test_000: none of 5 draws"):
+        path.make_map(1, path.MapSpec(1, 3.0, 3.0, clear=0.0), SPEC8, "test_000")

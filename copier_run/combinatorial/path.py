@@ -10,6 +10,25 @@ Two generators (``MAP_SPECS``): ``appendix`` (the paper's appendix: 10 obstacles
 centre uniformly on the unit square and the orientation uniformly, and drop the obstacles centred
 within ``clear`` of the goal (the paper) or of the start (a start inside an obstacle has no path).
 
+A map on which no path can exist measures nothing, so ``make_map`` keeps only maps on which one
+does (rejection sampling): it draws maps from its seed's one stream until a draw is ``accepted``:
+
+1. its start is at least segment 0's margin and its goal at least segment N-1's margin from every
+   obstacle (``ends_clear``: the checker's margins for the map's own obstacle count; plain geometry);
+2. SCIP finds a path on the draw's MILP (tight M, SCIP's defaults, seed 0, one thread) within
+   ``WITNESS_NODES`` nodes, stopping at its first solution, and that path passes the checker
+   (``witness``). A node limit, not a time limit, keeps the verdict a function of the map (and
+   SCIP's version), not of the machine's load. A witness is a proof that a path exists under the one
+   definition (``path_check``); a map SCIP proves infeasible, or on which it finds nothing within the
+   limit, is rejected. Rule 2 implies rule 1 (to the checker's tolerance); rule 1 comes first, as it
+   is cheap. The witness lives in the MILP's waypoint box (path_models.LO, HI) and keeps each segment
+   beyond one face per obstacle, so a rejected map may still have a path; an accepted one has one.
+
+Every draw consumes the same numbers from the stream, so the accepted map is a function of (seed,
+the generator, the planning model) only, and the instance sets keep ``instances``' property: a map
+depends on (seed, split, index) only. The set's tag (``map_set_tag``) names the rule and the
+planning model's numbers, so a cache made under another rule or model is refused.
+
 
 The planning model (after Ono and Williams 2008, as in the authors' code), ``PlanSpec``:
 waypoints x_0 = start, ..., x_N = goal with x_{k+1} = x_k + 0.5 u_k, |u_k| <= 3 sqrt(2) / N per
@@ -35,10 +54,15 @@ from statistics import NormalDist
 
 import numpy as np
 
+from . import path_check
 from .instances import SplitSizes, atomic_write_text, make_instance_set
 
 SUFFIX = ".json"
 START, GOAL = (0.0, 0.0), (1.0, 1.0)
+#: the witness solve's node limit (rule 2 of the module docstring)
+WITNESS_NODES = 1000
+#: draws per map before the generator gives up (a model whose margins no draw can meet)
+MAX_DRAWS = 100
 
 
 @dataclass(frozen=True)
@@ -102,9 +126,9 @@ class PlanSpec:
 # --------------------------------------------------------------------------------------- maps
 
 
-def make_map(seed: int, spec: MapSpec, name: str = "") -> dict:
-    """A map drawn from `seed`: centres uniform on [0, 1]^2, orientation uniform in [0, pi)."""
-    rng = np.random.default_rng(seed)
+def draw_map(rng: np.random.Generator, spec: MapSpec) -> dict:
+    """One draw from `rng`: centres uniform on [0, 1]^2, orientation uniform in [0, pi); every
+    obstacle consumes the same 5 numbers, dropped or not."""
     obstacles = []
     for _ in range(spec.n_obstacles):
         c = rng.uniform(0, 1, 2)
@@ -115,7 +139,61 @@ def make_map(seed: int, spec: MapSpec, name: str = "") -> dict:
         R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
         local = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2
         obstacles.append((local @ R.T + c).round(12).tolist())
-    return {"name": name, "start": list(START), "goal": list(GOAL), "obstacles": obstacles}
+    return {"name": "", "start": list(START), "goal": list(GOAL), "obstacles": obstacles}
+
+
+def ends_clear(m: dict, plan: PlanSpec) -> str:
+    """'' when the start is at least segment 0's margin and the goal at least segment N-1's margin
+    from every obstacle (the two points every path has); otherwise why not."""
+    mu = path_check.margins(plan.waypoints, len(m["obstacles"]), plan.sigma2, plan.risk_bound)
+    for end, margin in (("start", mu[0]), ("goal", mu[-1])):
+        p = m[end]
+        for i, ob in enumerate(m["obstacles"]):
+            d = path_check.segment_polygon(p, p, ob)  # a point is a segment of length 0
+            if d < margin:
+                return f"the {end} is {d:.6f} from obstacle {i}, under its margin {margin:.6f}"
+    return ""
+
+
+def witness(m: dict, plan: PlanSpec) -> list[list[float]] | None:
+    """SCIP's first MILP path on `m` within WITNESS_NODES nodes, if it passes the checker; else None."""
+    from . import path_models as pm  # here: path_models imports this module
+    from .nodesel import solve_with_selector
+
+    model, _ = pm.build_milp(m, plan, seed=0, big_m=None)
+    model.setParam("limits/solutions", 1)  # a proof of existence, not an optimum
+    solve_with_selector(model, None, WITNESS_NODES, seed=0)
+    w = pm.waypoints_of(model)
+    return w if w is not None and path_check.check_path(m, w, None, plan).feasible else None
+
+
+def accepted(m: dict, plan: PlanSpec) -> bool:
+    """Whether a path can exist on `m` (the module docstring's rules 1 and 2)."""
+    return not ends_clear(m, plan) and witness(m, plan) is not None
+
+
+def make_map(seed: int, spec: MapSpec, plan: PlanSpec, name: str = "") -> dict:
+    """The first accepted draw of the stream `seed` (rejection sampling, module docstring)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(MAX_DRAWS):
+        m = {**draw_map(rng, spec), "name": name}
+        if accepted(m, plan):
+            return m
+    from copier_run.errors import RunError
+
+    raise RunError(f"map {name or seed}: none of {MAX_DRAWS} draws of generator {spec.tag()!r} has a path "
+                   f"for the planning model {plan_tag(plan)} (its margins are too wide for the maps)")
+
+
+def plan_tag(plan: PlanSpec) -> str:
+    return (f"N={plan.waypoints} step={plan.step:g} directions={plan.directions} sigma2={plan.sigma2:g} "
+            f"risk={plan.risk_bound:g}")
+
+
+def map_set_tag(maps: str, plan: PlanSpec) -> str:
+    """What a map set depends on besides its seed and sizes: the generator, the rule, the model."""
+    return (f"{MAP_SPECS[maps].tag()}; accepted: ends clear of their margins and a checked MILP path "
+            f"found by SCIP within {WITNESS_NODES} nodes, at most {MAX_DRAWS} draws; {plan_tag(plan)}")
 
 
 def write_map(m: dict, path: Path) -> None:
@@ -160,17 +238,19 @@ def read_map(path: str | os.PathLike) -> dict:
     return m
 
 
-def make_path_instances(root: str | os.PathLike, maps: str, seed: int, sizes: SplitSizes) -> dict[str, list[Path]]:
-    """The map set of generator `maps` (a MAP_SPECS key) under `root`: {split: [.json paths]}."""
+def make_path_instances(root: str | os.PathLike, maps: str, seed: int, sizes: SplitSizes,
+                        plan: PlanSpec) -> dict[str, list[Path]]:
+    """The map set of generator `maps` (a MAP_SPECS key) for planning model `plan` under `root`:
+    {split: [.json paths]}; every map accepted (module docstring)."""
     spec = MAP_SPECS[maps]
 
     def make(s: int) -> dict:
-        return make_map(s, spec)
+        return make_map(s, spec, plan)
 
     def write(m: dict, p: Path) -> None:
         write_map({**m, "name": p.name.removesuffix(SUFFIX).lstrip(".").removesuffix(".tmp")}, p)
 
-    return make_instance_set(root, sizes, make, write, SUFFIX, seed, tag=spec.tag())
+    return make_instance_set(root, sizes, make, write, SUFFIX, seed, tag=map_set_tag(maps, plan))
 
 
 # ------------------------------------------------------------------------------------ geometry

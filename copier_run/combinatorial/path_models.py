@@ -103,6 +103,7 @@ class PathSolution(NamedTuple):
     cost: float | None
     nodes: int
     seconds: float
+    status: str = ""  # SCIP's status ("optimal", "timelimit", "infeasible", ...) where known
 
 
 # ------------------------------------------------------------------------------- geometry
@@ -281,8 +282,8 @@ def milp_target(m: dict, waypoints, spec: PlanSpec) -> dict[str, float]:
 def _solution(model: Model, spec: PlanSpec, nodes: int, seconds: float) -> PathSolution:
     w = waypoints_of(model)
     if w is None:
-        return PathSolution(None, None, nodes, seconds)
-    return PathSolution(w, linear_length(w, spec), nodes, seconds)
+        return PathSolution(None, None, nodes, seconds, str(model.getStatus()))
+    return PathSolution(w, linear_length(w, spec), nodes, seconds, str(model.getStatus()))
 
 
 def complete_milp(m: dict, spec: PlanSpec, target: dict[str, float], node_budget: int,

@@ -117,7 +117,7 @@ def check_cache(plan: CombPlan) -> None:
     env = plan.cfg.env
     with instlib.as_run_errors(env.data_dir):
         cached = instlib.cached_instances(plan.data, split_sizes(env), pathlib_.SUFFIX, env.instance_seed,
-                                          pathlib_.MAP_SPECS[env.maps].tag())
+                                          pathlib_.map_set_tag(env.maps, plan_spec(env)))
     maps = [p for found in cached.values() for _, p in found]
     label_of = {p: label_folder(plan) / (p.name.removesuffix(pathlib_.SUFFIX) + ".label.json") for p in maps}
     key = (label_folder(plan), instlib.stamp([q for p in maps for q in (p, label_of[p])]))
@@ -188,7 +188,8 @@ def _label_one(map_path: str, out: str, spec_kwargs: dict, big_m: float | None, 
     sol = pm.solve_milp_scip(inst.m, spec, node_budget=None, seed=0, time_limit=time_limit, big_m=big_m)
     r = checked(inst, "label", sol.waypoints, spec, sol.nodes, sol.seconds)
     record = {"map": inst.name, "method": "label", "waypoints": r.solution, "cost": r.objective,
-              "reason": r.extra.get("reason", ""), "nodes": sol.nodes, "seconds": round(sol.seconds, 4),
+              "reason": r.extra.get("reason", ""), "status": sol.status, "nodes": sol.nodes,
+              "seconds": round(sol.seconds, 4),
               "time_limit": time_limit}
     instlib.atomic_write_text(Path(out), json.dumps(record) + "\n")
 
@@ -201,7 +202,8 @@ class PathProblem:
     def instances(self, plan: CombPlan) -> dict[str, list[Map]]:
         env = plan.cfg.env
         with instlib.as_run_errors(env.data_dir):  # the plan checked the cache; as it says, if it changed since
-            paths = pathlib_.make_path_instances(plan.data, env.maps, env.instance_seed, split_sizes(env))
+            paths = pathlib_.make_path_instances(plan.data, env.maps, env.instance_seed, split_sizes(env),
+                                                 plan_spec(env))
         return {split: [read_map(p) for p in ps] for split, ps in paths.items()}
 
     def labels(self, plan: CombPlan, split: str, maps: list[Map]) -> list[tuple[Map, Result]]:

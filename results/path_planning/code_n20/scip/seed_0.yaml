@@ -4,8 +4,8 @@ env:
   waypoints: 20
   directions: 50
   sigma2: 0.0001
-  delta: 0.005
-  big_m: 10000.0
+  risk_bound: 0.005
+  big_m: null
   milp_node_budget: 500
   qcqp_node_budget: 5000
   instance_seed: 0
@@ -17,7 +17,7 @@ env:
   rounds: 4
   label_time_limit: 10.0
   best_time_limit: 10.0
-  label_jobs: 2
+  label_jobs: 1
   data_dir: results/path_planning
 views:
   split: default
@@ -87,6 +87,6 @@ eval_every: 10
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results
-overwrite: false
+overwrite: true
 quiet: false
 logger: csv
