@@ -5,7 +5,7 @@ embed_dim: 64
 rounds: 5
 reg_hidden: 32
 msg_scale: mean_degree  # ours (the paper: unit); s2v.py says why
-learning_rate: 0.0001
+learning_rate: 0.0001   # 1e-5 (from a cloned network) was no better: every checkpoint of the round worse
 batch_size: 48          # + demo_batch_size = the original's 64 transitions per update
 demo_batch_size: 16     # DQfD's demonstration share of an update
 n_step: 2
@@ -14,14 +14,20 @@ eps_start: 0.1          # DQfD's small epsilon: training starts from the cloned 
 eps_end: 0.01
 eps_steps: 10000        # updates
 buffer_size: 50000
-warmup_episodes: 100    # random play before the first update (the original: 1000; the budget)
+warmup_episodes: 100    # random play before the first update (the original: 1000; the budget; 0, as DQfD,
+                        # was no better on validation)
 play_every: 10
 play_episodes: 2        # per bout (the original: 10; the budget at 100-200 vertices)
-select_every: 100       # updates between validation scores; the best network is kept (the original: 300)
+select_every: 50        # updates between validation scores, cloning and DQN; the best network is kept (the
+                        # original: 300). Checkpoints 50 updates apart differ by up to 0.1 of the label
+                        # (cloning at bc_lr 1e-3: 1.013 .. 1.20), so a finer grid keeps a better one
 margin: 0.8             # DQfD (Hester et al. 2018), in vertices
-demo_c: 1.0             # DQfD's lambda_2 = 1 (0.2 let behaviour cloning drift: validation 1.030 vs 1.013)
+demo_c: 5.0             # ours; DQfD's lambda_2 = 1. Best cloned network on validation: 0.2 -> 1.030 (400 steps,
+                        # scored every 250); 1 -> 1.0129, 5 -> 1.0118 (800 steps, every 50). From the
+                        # demo_c 5 clone a DQN round improved validation; from the demo_c 1 clones none did
 demo_decay: 0.05
-bc_lr: 0.001
+bc_lr: 0.001            # ours (DQfD: 6.25e-5 over 750k steps); 3e-4 was worse on validation at this budget
+                        # (best of 600 steps 1.0207, still swinging 1.03 .. 1.10) and no steadier
 grad_clip: 10.0         # ours
 steps_per_round: 2000   # DQN updates per co-training round
-bc_steps: 500           # behaviour cloning steps on the labelled covers (round 0)
+bc_steps: 800           # behaviour cloning steps on the labelled covers (round 0; about 80-140 s at 100-200)

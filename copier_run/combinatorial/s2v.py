@@ -89,7 +89,6 @@ class S2VConfig:
     demo_decay: float = 0.05
     bc_lr: float = 1e-3  # learning rate of behaviour-cloning pretraining (its own Adam)
     grad_clip: float = 10.0  # max gradient norm per update (0 = off; ours, not from the papers)
-    avg_decay: float = 0.0  # Polyak averaging of the weights for model selection (0 = off; ours, see the docstring)
     seed: int = 0
 
     def __post_init__(self):
@@ -441,12 +440,11 @@ class S2VLearner:
         self.val = [(prepare(G, self.config.msg_scale), float(s)) for G, s in zip(graphs, label_sizes)
                     if G.number_of_edges() and s > 0]
 
-    def validation_ratio(self, net: S2VNet | None = None) -> float:
-        """Mean greedy cover size / label over the validation graphs (nan without them); ``net`` defaults to the
-        learner's network."""
+    def validation_ratio(self) -> float:
+        """Mean greedy cover size / label over the validation graphs (nan without them)."""
         if not self.val:
             return float("nan")
-        orders = rollout(net or self.net, [inst for inst, _ in self.val])
+        orders = rollout(self.net, [inst for inst, _ in self.val])
         return float(np.mean([len(o) / s for o, (_, s) in zip(orders, self.val)]))
 
     def lambda_demo(self, k: float) -> float:
@@ -497,11 +495,6 @@ class S2VLearner:
         if self.config.grad_clip > 0:
             nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
         opt.step()
-        avg = getattr(self, "avg", None)
-        if avg is not None:  # avg <- d avg + (1 - d) net
-            with torch.no_grad():
-                for a, p in zip(avg.parameters(), self.net.parameters()):
-                    a.lerp_(p, 1.0 - self.config.avg_decay)
 
     def _update(self, k: float) -> float | None:
         c = self.config
@@ -526,26 +519,22 @@ class S2VLearner:
     def _selector(self):
         """(consider, finish): ``consider()`` scores the current network and remembers it if strictly best so far
         (the starting network is scored first); ``finish()`` puts the best back and returns its score."""
-        # with avg_decay the candidates are the averaged weights, averaged from the call's start
-        self.avg = copy.deepcopy(self.net) if self.config.avg_decay > 0 else None
         if not self.val:
             return (lambda: None), (lambda: float("nan"))
         best = {"score": self.validation_ratio(), "state": copy.deepcopy(self.net.state_dict()), "scores": []}
         best["scores"].append(best["score"])
 
         def consider():
-            cand = self.avg if self.avg is not None else self.net
-            s = self.validation_ratio(cand)
+            s = self.validation_ratio()
             best["scores"].append(s)
             if s < best["score"] - 1e-12:
-                best["score"], best["state"] = s, copy.deepcopy(cand.state_dict())
+                best["score"], best["state"] = s, copy.deepcopy(self.net.state_dict())
 
         def finish():
             consider()
             self.net.load_state_dict(best["state"])
             self.target.load_state_dict(best["state"])
             self.last_scores = best["scores"]
-            self.avg = None
             return best["score"]
 
         return consider, finish
