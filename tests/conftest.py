@@ -6,11 +6,18 @@ themselves (and test_mvc_run, test_path_run and test_comb_integrity the same tin
 A shared run starts on first use in a background thread (so a test can make its own run meanwhile,
 as ``run_many`` does), and its Result (or folder) is returned once it is done. Tests only read a
 shared run; a test that changes one copies it first (``shutil.copytree``).
+
+Under pytest-xdist the test files are spread over workers, and files on both workers read the same
+runs (``tiny`` is read by test_cli, test_hardening and test_sweeps): each run is made once for the
+whole session, in the session's common temporary folder, by whichever worker asks first; the other
+waits on the run's file lock and reads the pickled result (the pattern of pytest-xdist's docs).
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import fcntl
+import pickle
 
 import pytest
 
@@ -84,15 +91,37 @@ class SharedRuns:
     def start(self, name: str) -> concurrent.futures.Future:
         """Start the run (once); its future."""
         if name not in self.futures:
-            self.futures[name] = self.pool.submit(SHARED[name], self.base / name)
+            self.futures[name] = self.pool.submit(self._once, name)
         return self.futures[name]
 
     def get(self, name: str):
         return self.start(name).result()
 
+    def _once(self, name: str):
+        """The run's result, made here unless another worker made it (or is making it: wait for it)."""
+        done, failed = self.base / f"{name}.pickle", self.base / f"{name}.failed"
+        with open(self.base / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            if done.exists():
+                return pickle.loads(done.read_bytes())
+            if failed.exists():  # made and failed on another worker: fail here too, not rerun over it
+                raise AssertionError(failed.read_text())
+            try:
+                result = SHARED[name](self.base / name)
+            except BaseException as exc:
+                failed.write_text(f"shared run {name} failed on another worker: {exc}")
+                raise
+            done.write_bytes(pickle.dumps(result))
+            return result
+
 
 @pytest.fixture(scope="session")
-def shared_runs(tmp_path_factory):
-    runs = SharedRuns(tmp_path_factory.mktemp("shared"))
+def shared_runs(tmp_path_factory, worker_id):
+    base = tmp_path_factory.getbasetemp()
+    if worker_id != "master":  # xdist: gw0, gw1, ... share the session's folder (one level up)
+        base = base.parent
+    base = base / "shared"
+    base.mkdir(exist_ok=True)
+    runs = SharedRuns(base)
     yield runs
     runs.pool.shutdown(wait=True, cancel_futures=True)
