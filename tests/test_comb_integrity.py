@@ -265,3 +265,20 @@ def test_the_committed_mvc_run_with_a_row_cut_is_refused_by_the_table(tmp_path, 
     assert code == 1 and out_lines == [f"comb_table: error: {csv_path}: the row of {key(lines[i])} is missing; "
                                        "rerun the run to rebuild it from its solution files"]
     assert not out.exists()
+
+
+def test_the_table_refuses_a_partial_run_and_records_without_their_config(built, tmp_path, capsys):
+    """A run that did not finish, or a CSV whose yaml/json is gone, is one line and no table: the
+    table cannot tell which run it is, nor that it is whole."""
+    c = Case("mvc", built("mvc"), tmp_path)
+    meta_path, cfg_path = c.stem.with_suffix(".json"), c.stem.with_suffix(".yaml")
+    meta = json.loads(meta_path.read_text())
+    meta_path.write_text(json.dumps({**meta, "status": "interrupted"}))
+    code, lines, out = c.table(capsys)
+    assert code == 1 and lines == [f"comb_table: error: {c.csv}: partial run: seed_0.json has status 'interrupted', not 'complete'"]
+    assert not out.exists()
+    meta_path.write_text(json.dumps(meta))
+    cfg_path.unlink()
+    code, lines, out = c.table(capsys)
+    assert code == 1 and lines == [f"comb_table: error: {cfg_path}: missing beside seed_0.csv; these are not a run's records"]
+    assert not out.exists()
