@@ -14,6 +14,20 @@ from contextlib import contextmanager
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
+#: code objects of Python callbacks that C code (SCIP) calls, where an exception cannot get out: a
+#: signal whose handler runs inside one is deferred like one inside ``critical()`` (registered by
+#: ``combinatorial/solving.py``; SCIP calls its event handler's exit while freeing a model, after
+#: the solve's own handler is gone)
+CALLBACKS: set = set()
+
+
+def _in_callback(frame) -> bool:
+    while frame is not None:
+        if frame.f_code in CALLBACKS:
+            return True
+        frame = frame.f_back
+    return False
+
 
 class Interrupted(BaseException):
     """A stop asked for by a signal (a BaseException, like KeyboardInterrupt: no ``except
@@ -50,7 +64,7 @@ class Signals:
         self.previous: dict[int, object] = {}
 
     def _handle(self, signum, frame) -> None:
-        if self.depth:
+        if self.depth or _in_callback(frame):  # raised at the next critical() exit
             self.pending = signum
         else:
             raise Interrupted(signum)

@@ -343,3 +343,38 @@ def test_a_selector_solve_stopped_by_a_signal_is_not_written_as_a_solution(tmp_p
     assert caught.value.signum == signum and Signalling.calls >= 2
     assert not experiment.solution_path(plan, 1, "ilp", "g").exists()
     assert not list(tmp_path.rglob("*.json"))
+
+
+def test_a_signal_inside_a_scip_callback_is_deferred_to_the_next_record_write():
+    """SCIP calls its event handler's exit while freeing a model, after the solve's own handler is
+    gone: a signal whose handler ran there raised inside C (SCIP printed 'Exception ignored' and its
+    errors, and the run a traceback). It waits for the next critical() exit instead."""
+    import os
+    import signal
+
+    from copier_run import interrupt
+    from copier_run.combinatorial import solving
+    from copier_run.interrupt import Interrupted, Signals
+
+    assert solving._Watch.eventexit.__code__ in interrupt.CALLBACKS  # SCIP's callbacks are registered
+
+    def callback():  # stands for one of them (a _Watch needs a live SCIP model): a signal arrives inside
+        os.kill(os.getpid(), signal.SIGINT)
+        return "returned"
+
+    interrupt.CALLBACKS.add(callback.__code__)
+    try:
+        with Signals() as s:
+            assert callback() == "returned"  # the handler ran in there and raised nothing
+            assert s.pending == signal.SIGINT
+            with pytest.raises(Interrupted) as exc:
+                with s.critical():
+                    pass
+        assert exc.value.signum == signal.SIGINT
+        with Signals():  # outside a callback the signal still raises at once
+            with pytest.raises(Interrupted):
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(100):
+                    pass
+    finally:
+        interrupt.CALLBACKS.discard(callback.__code__)

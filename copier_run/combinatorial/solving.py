@@ -17,7 +17,7 @@ import threading
 
 from pyscipopt import SCIP_EVENTTYPE, SCIP_STAGE, Eventhdlr, Model
 
-from copier_run.interrupt import SIGNALS
+from copier_run.interrupt import CALLBACKS, SIGNALS
 
 _STOPPABLE = (SCIP_STAGE.PRESOLVING, SCIP_STAGE.SOLVING)  # where SCIPinterruptSolve may be called
 
@@ -42,6 +42,9 @@ class _Watch(Eventhdlr):
     def stop(self) -> None:
         if self.model.getStage() in _STOPPABLE:
             self.model.interruptSolve()
+
+
+CALLBACKS.update(f.__code__ for f in (_Watch.eventinit, _Watch.eventexit, _Watch.eventexec, _Watch.stop))
 
 
 def optimize(model: Model) -> int | None:
