@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc \
+.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc sweep-mvc table-sweep-mvc \
 	bench-mvc table-mvc fig-mvc smoke-path reproduce-path maps-path bench-path table-path fig-path clean
 
 install: $(STAMP)
@@ -75,6 +75,15 @@ MVC_ALL := $(MVC_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo 
 reproduce-mvc: install
 	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 method=$(MVC_ALL)
 	$(MAKE) table-mvc fig-mvc
+
+# The held-out sweep that chose graph_learner.demo_c (validation graphs only; rule in the config),
+# then its table (results/tables/sweep_mvc.{md,csv}).
+sweep-mvc: install
+	$(VENV)/bin/copier-run experiment=sweep_mvc
+	$(MAKE) table-sweep-mvc
+
+table-sweep-mvc: install
+	$(PY) scripts/comb_sweep.py --results results/sweeps/mvc --out results/tables
 
 # The learned node selector against SCIP's default (results/bench/nodesel.csv) and S2V-DQN's cover time.
 bench-mvc: install

@@ -57,6 +57,13 @@ class LoggerKind(str, Enum):
     tensorboard = "tensorboard"  # also <stem>.tb/: SB3's train/* scalars and copier/<column> (tblog.py)
 
 
+class EvalSplit(str, Enum):
+    """The instances a combinatorial run's final models are scored on."""
+
+    test = "test"  # the reported runs
+    validation = "validation"  # a settings sweep's runs: the test instances are never labelled or solved
+
+
 class Family(str, Enum):
     """The experiment family an env group selects; each has its own schema, views and learners."""
 
@@ -107,6 +114,9 @@ class MvcEnvConfig:
     best_time_limit: float = 120.0  # SCIP seconds per test graph for its best-known objective
     label_jobs: int = 2  # labelling processes at once (one single-threaded SCIP each)
     data_dir: str = "data/mvc"  # the graph and label cache (plain files)
+    #: the split the final models solve; unset (null) is the test split. Optional so that a record
+    #: written before this key existed is the same config as an unset one
+    eval_split: Optional[EvalSplit] = None
 
 
 @dataclass
@@ -139,6 +149,7 @@ class PathEnvConfig:
     best_time_limit: float = 20.0  # SCIP CPU seconds on the MILP per test map: its best-known cost
     label_jobs: int = 2
     data_dir: str = "data/path_planning"
+    eval_split: Optional[EvalSplit] = None  # as MvcEnvConfig's
 
 
 @dataclass

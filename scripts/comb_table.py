@@ -64,8 +64,9 @@ OUTNAME = {"mvc": "mvc", "path_planning": "path"}
 COLUMNS = ["scale", "method", "mean", "std", "n", "iqm", "ci_low", "ci_high", "primal_gap_mean", "infeasible"]
 
 
-def load(results: Path, family: str = "mvc") -> pd.DataFrame:
-    """Test rows of every run: scale, run, seed, instance, method, objective, gap.
+def load(results: Path, family: str = "mvc", split: str = "test") -> pd.DataFrame:
+    """Final rows (``split``: test, or validation for a settings sweep) of every run: scale, run,
+    seed, instance, method, objective, gap.
 
     Every run must be complete and its records must hold (``copier_run.combinatorial.verify``, the
     check a rerun of the run makes): every solution file passes its checker and the CSV is the one
@@ -73,6 +74,7 @@ def load(results: Path, family: str = "mvc") -> pd.DataFrame:
     wrong, and nothing is tabled (exit 1): a table is never built from damage, nor from fewer runs
     than there are."""
     from copier_run.combinatorial import verify
+    from copier_run.combinatorial.experiment import eval_split
     from copier_run.errors import DamagedError, RunError
 
     frames, errors, cache = [], [], {}
@@ -83,18 +85,21 @@ def load(results: Path, family: str = "mvc") -> pd.DataFrame:
             plan, meta = verify.load_plan(stem, root=results.parent)
             if meta.get("status") != "complete":
                 raise DamagedError(f"{csv_path}: partial run: {meta_path.name} has status {meta.get('status')!r}, not 'complete'")
+            if eval_split(plan.cfg.env) != split:  # a sweep's run among reported ones, or the reverse
+                raise DamagedError(f"{csv_path}: its final models solved the {eval_split(plan.cfg.env)} instances, "
+                                   f"not the {split} ones this table reports")
             v = verify.check(plan, meta, cache)
         except RunError as exc:  # DamagedError, or an instance set the code no longer generates (ConfigError)
             errors.append(f"{stem}: {exc}" if not isinstance(exc, DamagedError) else str(exc))
             continue
         if v.missing:
-            errors.append(f"{v.missing[0]}: missing; rerun the run to solve that test instance again")
+            errors.append(f"{v.missing[0]}: missing; rerun the run to solve that {split} instance again")
             continue
         if v.problem:
             errors.append(f"{csv_path}: {v.problem}; rerun the run to rebuild it from its solution files")
             continue
         d = pd.read_csv(io.StringIO(v.text))  # the CSV's own text: checked equal to it
-        d = d[d["split"] == "test"].rename(columns={INSTANCE[family]: "instance"})
+        d = d[d["split"] == split].rename(columns={INSTANCE[family]: "instance"})
         d["scale"], d["run"] = csv_path.parent.parent.name, csv_path.parent.name
         d["seed"] = int(csv_path.stem.split("_")[1])
         frames.append(d)

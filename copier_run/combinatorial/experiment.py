@@ -203,6 +203,13 @@ def write_csv(path: Path, columns: list[str], rows: list[dict]) -> None:
     _atomic_write(path, csv_text(columns, rows))
 
 
+def eval_split(env) -> str:
+    """The split the final models (or the baseline) solve: ``test`` unless ``env.eval_split`` says
+    ``validation`` (a settings sweep, which must never see the test instances)."""
+    value = env.get("eval_split")  # an enum in a composed config, a string in a record read back
+    return "validation" if getattr(value, "value", value) == "validation" else "test"
+
+
 def final_of(name: str, per: list[Result]) -> Result | None:
     """The practical "Final" of one instance: the better view's feasible solution, with the nodes
     and seconds of all views (None: no view found one)."""
@@ -384,13 +391,14 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
     say(f"instances in {plan.data}; writing {csv_path}")
     method = cfg.method.value
     names, teach = problem.methods[method]
+    split = eval_split(env)
     tick = time.perf_counter()
     views = [problem.view(plan, n) for n in names]
     wants_validation = any(hasattr(v, "set_validation") for v in views)
     at.writing = plan.data
     with shared_data(plan.data):  # the jobs of a sweep share one instance set: one writer at a time
         sets = problem.instances(plan)
-        test = problem.labels(plan, "test", sets["test"])
+        test = problem.labels(plan, split, sets[split])
         labelled = problem.labels(plan, "labelled", sets["labelled"]) if names else []
         validation = problem.labels(plan, "validation", sets["validation"]) if wants_validation and sets["validation"] else []
     best = {inst.name: r.objective for inst, r in test if r.feasible}
@@ -460,7 +468,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         final = final_of(inst.name, per) if len(per) > 1 else None
         if final is not None:
             test_results.append(final)
-    rows += [problem.row(r, final_round, "test", best) for r in test_results]
+    rows += [problem.row(r, final_round, split, best) for r in test_results]
     wall = time.perf_counter() - t0
     with signals.critical():
         at.writing = csv_path

@@ -35,7 +35,7 @@ from omegaconf import OmegaConf
 
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial.cotrain import Result
-from copier_run.combinatorial.experiment import CombPlan, csv_text, final_of, shared_data, solution_path
+from copier_run.combinatorial.experiment import CombPlan, csv_text, eval_split, final_of, shared_data, solution_path
 from copier_run.errors import DamagedError
 
 NEVER_COUNTED = "an invalid solution is never counted"
@@ -89,7 +89,8 @@ def _instances(plan: CombPlan, labelled: bool, cache: dict | None) -> tuple[dict
     if key not in cache:
         with shared_data(plan.data):
             sets = problem.instances(plan)
-            cache[key] = (sets, problem.labels(plan, "test", sets["test"]), None)
+            split = eval_split(plan.cfg.env)
+            cache[key] = (sets, problem.labels(plan, split, sets[split]), None)
     sets, test, lab = cache[key]
     if labelled and lab is None:
         with shared_data(plan.data):
@@ -124,6 +125,7 @@ def rebuild(plan: CombPlan, meta: dict, cache: dict | None = None) -> tuple[list
                 rows.append(problem.row(r, rnd, "unlabelled", {}))
                 sources.append(f"its solution file {path}")
     final_round = env.rounds + 1
+    split = eval_split(env)
     skipped = {str(s).split(":")[0] for s in meta.get("skipped", [])}  # "<name>: ... exceed the licence"
     missing = []
     for inst, _ in test:
@@ -137,11 +139,11 @@ def rebuild(plan: CombPlan, meta: dict, cache: dict | None = None) -> tuple[list
                 missing.append(path)
                 continue
             per.append(r)
-            rows.append(problem.row(r, final_round, "test", best))
+            rows.append(problem.row(r, final_round, split, best))
             sources.append(f"its solution file {path}")
         final = final_of(inst.name, per) if len(names) > 1 and len(per) == len(names) else None
         if final is not None:
-            rows.append(problem.row(final, final_round, "test", best))
+            rows.append(problem.row(final, final_round, split, best))
             sources.append("the better of its views' solutions")
     return rows, sources, missing
 

@@ -1,0 +1,130 @@
+"""The held-out MVC settings sweep (experiment=sweep_mvc): its runs never see a test graph, its rule
+picks what a hand computation picks, and it runs the reported figure's settings but the swept key."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from copier_run.cli import CONFIGS
+from test_cli import ok, run_cli
+from test_mvc_run import TINY_MVC, edges_of
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+import comb_sweep  # noqa: E402
+import comb_table  # noqa: E402
+
+#: TINY_MVC scored on its 2 validation graphs instead of its 3 test graphs
+ON_VALIDATION = [*[a for a in TINY_MVC if not a.startswith("env.sizes")],
+                 "env.sizes={labelled: 2, unlabelled: 2, validation: 2, test: 3}", "env.eval_split=validation"]
+
+
+def preset(name: str, *extra: str):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(CONFIGS, version_base="1.3"):
+        return compose("config", overrides=[f"experiment={name}", *extra], return_hydra_config=True)
+
+
+@pytest.fixture(scope="module")
+def validation_run(tmp_path_factory):
+    cwd = tmp_path_factory.mktemp("sweep")
+    r = ok(run_cli(cwd, *ON_VALIDATION, f"env.data_dir={cwd / 'data'}"))
+    return r, r.res / "mvc" / "20-40" / "copier" / "seed_0", cwd / "data" / "20-40" / "instances_0"
+
+
+def test_a_run_scored_on_validation_never_labels_or_solves_a_test_graph(validation_run):
+    r, stem, data = validation_run
+    tests = sorted((data / "test").glob("*.edgelist"))
+    assert len(tests) == 3  # the set is generated whole (its files are cheap) ...
+    assert not list((data / "test").glob("*.label.json"))  # ... but no test graph is labelled
+    sols = sorted(stem.with_suffix(".solutions").rglob("*.json"))
+    assert sols and not [p for p in sols if p.stem.startswith("test_")]
+    rows = pd.read_csv(stem.with_suffix(".csv"))
+    assert set(rows["split"]) == {"labelled", "unlabelled", "validation"}
+    final = rows[rows["split"] == "validation"]
+    assert sorted(final["graph"].unique()) == ["val_000", "val_001"]
+    assert sorted(final["method"]) == ["final", "final", "graph", "graph", "ilp", "ilp"]
+    for g, by in final.groupby("graph"):
+        label = json.loads((data / "validation" / f"{g}.label.json").read_text())["objective"]
+        edges = edges_of(data / "validation" / f"{g}.edgelist")
+        for method in ("graph", "ilp"):
+            sol = json.loads((stem.with_suffix(".solutions") / "round_2" / method / f"{g}.json").read_text())
+            cover = set(sol["cover"])
+            assert all(u in cover or v in cover for u, v in edges), f"{g} {method}: an edge is uncovered"
+            row = by[by["method"] == method].iloc[0]
+            assert row["objective"] == len(cover)
+            assert row["gap"] == pytest.approx((len(cover) - label) / label)
+        objs = dict(zip(by["method"], by["objective"]))
+        assert objs["final"] == min(objs["graph"], objs["ilp"])
+
+
+def test_the_rerun_holds_the_validation_records_and_the_tables_keep_the_splits_apart(validation_run, tmp_path):
+    r, stem, data = validation_run
+    again = ok(run_cli(r.cwd, *[a for a in ON_VALIDATION if a != "quiet=true"], f"env.data_dir={data.parent.parent}"))
+    assert "complete:" in again.stdout  # verify.check rebuilt the validation rows and found the CSV equal
+    table = subprocess.run([sys.executable, str(ROOT / "scripts" / "comb_table.py"), "--family", "mvc",
+                            "--results", str(r.res), "--out", str(tmp_path / "t")],
+                           capture_output=True, text=True, cwd=r.cwd)
+    assert table.returncode == 1 and "solved the validation instances, not the test ones" in table.stderr
+    assert not (tmp_path / "t").exists()
+    d = comb_table.load(r.res, "mvc", split="validation")
+    assert set(d["instance"]) == {"val_000", "val_001"}
+
+
+def _frame(gaps: dict[str, list[float]]) -> pd.DataFrame:
+    rows = [{"scale": "100-200", "run": "copier", "method": m, "instance": f"val_{i:03d}", "gap": g}
+            for m, gs in gaps.items() for i, g in enumerate(gs)]
+    return pd.DataFrame(rows)
+
+
+def test_the_rule_takes_the_smallest_final_gap_and_the_smaller_demo_c_on_a_tie():
+    # demo_c 1: Final gaps 0.02 and 0.00, mean 0.01; demo_c 5: 0.00 and 0.01, mean 0.005 -> 5, even
+    # though demo_c 1's graph view alone is better (the rule reads CoPiEr Final only)
+    frames = {1.0: _frame({"final": [0.02, 0.0], "graph": [0.0, 0.0], "ilp": [0.02, 0.0]}),
+              5.0: _frame({"final": [0.0, 0.01], "graph": [0.03, 0.01], "ilp": [0.0, 0.01]})}
+    rows = comb_sweep.compute(frames)
+    chosen = {r["demo_c"] for r in rows if r["chosen"]}
+    assert chosen == {5.0}
+    assert [r["primal_gap_mean"] for r in rows if r["method"] == "CoPiEr Final"] == pytest.approx([0.01, 0.005])
+    tie = {1.0: _frame({"final": [0.01, 0.0], "graph": [0.0, 0.0], "ilp": [0.0, 0.0]}),
+           5.0: _frame({"final": [0.0, 0.01], "graph": [0.0, 0.0], "ilp": [0.0, 0.0]})}
+    assert {r["demo_c"] for r in comb_sweep.compute(tie) if r["chosen"]} == {1.0}
+
+
+def test_the_sweep_runs_the_figures_settings_but_the_swept_key_on_validation():
+    sweep, figure = preset("sweep_mvc"), preset("mvc_figure5", "env=mvc")
+    assert dict(sweep.hydra.sweeper.params) == {"method": "copier", "graph_learner.demo_c": "1.0,5.0"}
+    assert sweep.hydra.mode.name == "MULTIRUN"
+    assert sweep.env.eval_split.value == "validation" and figure.env.eval_split is None
+    assert sweep.seed == figure.seed
+    for key in ("env", "graph_learner", "ilp_learner"):
+        a, b = dict(sweep[key]), dict(figure[key])
+        a.pop("eval_split", None), b.pop("eval_split", None)
+        assert a == b, key
+    assert figure.env.data_dir == sweep.env.data_dir == "results/mvc"  # the same graphs and labels
+
+
+def test_the_shipped_demo_c_is_the_committed_sweeps_choice():
+    folder = ROOT / "results" / "sweeps" / "mvc"
+    if not folder.exists():
+        pytest.skip("the sweep's records are not committed yet (make sweep-mvc)")
+    # the rule, written out again here over the committed CSVs: CoPiEr Final's mean validation gap
+    scores = {}
+    for csv in sorted(folder.glob("demo_c*/mvc/100-200/copier/seed_0.csv")):
+        d = pd.read_csv(csv)
+        assert "test" not in set(d["split"])
+        final = d[(d["split"] == "validation") & (d["method"] == "final")]
+        assert len(final) == 30
+        scores[float(csv.parts[-5].removeprefix("demo_c"))] = final["gap"].mean()
+    assert len(scores) == 2
+    best = min(scores, key=lambda c: (scores[c], c))
+    shipped = yaml.safe_load((ROOT / "configs" / "graph_learner" / "s2v.yaml").read_text())["demo_c"]
+    assert shipped == best, scores
