@@ -121,7 +121,8 @@ def measured():
                  "untrained": cover_size(g.G, untrained.solve(g).solution),
                  "default": cover_size(g.G, default.cover)}
         rows.append({"graph": g.name, "optimum": opt, "default_status": default.status, **sizes})
-    gap = {k: float(np.mean([(r[k] - r["optimum"]) / r["optimum"] for r in rows])) for k in ("trained", "untrained", "default")}
+    gap = {k: float(np.mean([(r[k] - r["optimum"]) / r["optimum"] for r in rows]))
+           for k in ("trained", "untrained", "default")}
     print(f"\nmean primal gap at {BUDGET} nodes: {gap}; CPU {time.process_time() - tick:.1f} s")
     for r in rows:
         print(r)
