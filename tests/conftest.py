@@ -17,7 +17,12 @@ from __future__ import annotations
 
 import concurrent.futures
 import fcntl
+import os
 import pickle
+
+# before torch is imported: the CLI runs are forks of this process (forkrun.py), which must hold no
+# OpenMP worker threads when it forks; the runs set their own thread count (torch_threads)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest
 

@@ -1,4 +1,6 @@
-"""End-to-end tests of the ``copier-run`` CLI, run as a subprocess exactly as a user would run it.
+"""End-to-end tests of the ``copier-run`` CLI, each run a process of its own as a user's is (a fork
+of the test process that already imported torch, forkrun.py; the console script where a test needs
+a fresh interpreter).
 
 Every run uses a tiny budget, its own ``results_dir`` under ``tmp_path`` and ``cwd=tmp_path``, so
 nothing is written outside pytest's temporary folders. Independent runs are launched two at a time
@@ -26,6 +28,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+import forkrun
 from copier_run.records import COLUMNS
 
 # --------------------------------------------------------------------------------------- helpers
@@ -73,15 +76,28 @@ class Result:
         return f"copier-run {' '.join(self.args)}\n--- rc={self.returncode}\n--- stdout:\n{self.stdout[-3000:]}\n--- stderr:\n{self.stderr[-3000:]}"
 
 
-def run_cli(cwd: Path, *args: str, res: Path | None = None, timeout: float = TIMEOUT) -> Result:
-    """Run the CLI in ``cwd`` with results_dir=``res`` (default cwd/res) and ``args``."""
+def run_cli(cwd: Path, *args: str, res: Path | None = None, timeout: float = TIMEOUT, fork: bool = True) -> Result:
+    """Run the CLI in ``cwd`` with results_dir=``res`` (default cwd/res) and ``args``: in a fork of
+    this process (forkrun.py: the imports are paid once), or (``fork=False``) as the console script."""
     cwd.mkdir(parents=True, exist_ok=True)
     res = res if res is not None else cwd / "res"
     argv = [*args, f"results_dir={res}"]  # flags such as -m must come first (Hydra's argparse)
     if any(a.startswith("results_dir=") for a in args):  # the test names its own (bad) results_dir
         argv = list(args)
+    if forkrun.ENABLED and fork:
+        _preload_once()
+        return Result(list(argv), cwd, res, *forkrun.run(cwd, argv, child_env(), timeout))
     p = subprocess.run([*cli(), *argv], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=child_env())
     return Result(list(argv), cwd, res, p.returncode, p.stdout, p.stderr)
+
+
+_PRELOADED = []
+
+
+def _preload_once() -> None:
+    if not _PRELOADED:
+        forkrun.preload()
+        _PRELOADED.append(True)
 
 
 def run_many(jobs: dict[str, tuple[Path, list[str]]]) -> dict[str, Result]:

@@ -24,7 +24,7 @@ RAY_LOCAL = ["+hydra.launcher.ray.init.num_cpus=2", "+hydra.launcher.ray.init.in
 
 def test_ray_multirun_on_a_local_instance(tmp_path, monkeypatch):
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")  # no usage-stats prompt or upload
-    r = ok(run_cli(tmp_path, "-m", "hydra/launcher=ray", *RAY_LOCAL, "seed=0,1", *TINY, timeout=300))
+    r = ok(run_cli(tmp_path, "-m", "hydra/launcher=ray", *RAY_LOCAL, "seed=0,1", *TINY, timeout=300, fork=False))
     assert "Ray Launcher is launching 2 jobs" in r.output, r.describe()
     rows = {}
     for seed in (0, 1):
