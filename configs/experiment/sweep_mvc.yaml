@@ -8,7 +8,9 @@
 # The rule, fixed before the sweep ran: the demo_c whose CoPiEr Final (the better view per graph)
 # has the smallest mean primal gap to the validation labels over the 30 graphs (ties: the smaller
 # demo_c). scripts/comb_sweep.py applies it; configs/graph_learner/s2v.yaml holds the winner
-# (tests/test_comb_sweep.py checks that it does).
+# (tests/test_comb_sweep.py checks that it does). The same 30 graphs also pick each round's graph
+# network and stop the ranker's training early, in both settings alike: the score is optimistic
+# for both, and the test graphs stay unseen, which is what the rule needs.
 defaults:
   - mvc_figure5
   - override /env: mvc
