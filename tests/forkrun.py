@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import atexit
 import faulthandler
+import functools
 import logging
 import os
 import signal
@@ -32,6 +33,7 @@ from pathlib import Path
 ENABLED = os.environ.get("COPIER_TESTS_SUBPROCESS") != "1" and hasattr(os, "fork")
 
 
+@functools.cache
 def preload() -> None:
     """Import what every run imports, once, in this process (the forks inherit it)."""
     import pyscipopt  # noqa: F401
@@ -70,8 +72,7 @@ def _child(cwd: Path, argv: list[str], env: dict[str, str], out: int, err: int) 
     sys.stdout = sys.__stdout__ = open(1, "w", buffering=1, encoding="utf-8", closefd=False)
     sys.stderr = sys.__stderr__ = open(2, "w", buffering=1, encoding="utf-8", closefd=False)
     faulthandler.disable()  # pytest's points at its own capture file
-    for s in (signal.SIGINT,):
-        signal.signal(s, signal.default_int_handler)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     for s in (signal.SIGTERM, signal.SIGALRM, signal.SIGUSR1, signal.SIGUSR2, signal.SIGCHLD):
         signal.signal(s, signal.SIG_DFL)
     _python_default_warnings()

@@ -85,19 +85,21 @@ def run_cli(cwd: Path, *args: str, res: Path | None = None, timeout: float = TIM
     if any(a.startswith("results_dir=") for a in args):  # the test names its own (bad) results_dir
         argv = list(args)
     if forkrun.ENABLED and fork:
-        _preload_once()
+        forkrun.preload()
         return Result(list(argv), cwd, res, *forkrun.run(cwd, argv, child_env(), timeout))
     p = subprocess.run([*cli(), *argv], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=child_env())
     return Result(list(argv), cwd, res, p.returncode, p.stdout, p.stderr)
 
 
-_PRELOADED = []
-
-
-def _preload_once() -> None:
-    if not _PRELOADED:
-        forkrun.preload()
-        _PRELOADED.append(True)
+def test_a_forked_run_says_what_the_console_script_says(tmp_path):
+    """The fork (forkrun.py) stands in for the console script: on bad input both give the same exit
+    code and the same output, byte for byte, and neither writes anything."""
+    args = ("env=acrobot", "total_timesteps=-5")
+    forked, script = run_cli(tmp_path / "f", *args), run_cli(tmp_path / "s", *args, fork=False)
+    assert script.returncode == 2 and script.stderr.startswith("copier-run: error: total_timesteps=-5"), script.describe()
+    assert (forked.returncode, forked.stdout, forked.stderr.replace(str(tmp_path / "f"), "<tmp>")) == \
+        (script.returncode, script.stdout, script.stderr.replace(str(tmp_path / "s"), "<tmp>"))
+    assert not (tmp_path / "f" / "res").exists() and not (tmp_path / "s" / "res").exists()
 
 
 def run_many(jobs: dict[str, tuple[Path, list[str]]]) -> dict[str, Result]:
