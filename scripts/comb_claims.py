@@ -29,7 +29,10 @@ fixed before the runs they judge:
 The anchors (MVC): the learned graph views against greedy max-degree and its pruned variant; the
 ILP views against the oracle node selector (the label as its target, same node budget) and SCIP's
 default. If the oracle does not beat SCIP's default, node selection alone cannot win the paper's
-comparison with the solver at that budget, and the table says so under the claims.
+comparison with the solver at that budget, and the table says so under the claims. The anchors (path
+planning): each learned view against SCIP's default node selection on the same view at that view's
+budget; and beside "CoPiEr Final beats SCIP on the MILP" at the MILP's budget, the fair one at both
+views' budgets added (the nodes CoPiEr Final spends).
 """
 
 from __future__ import annotations
@@ -104,7 +107,13 @@ CLAIMS = {
         ("paper", ("copier", "milp"), ("retrospective", "milp")),
         ("paper", ("copier", "qcqp"), ("retrospective", "qcqp")),
         ("paper", FINAL, ("scip", "scip")),
+        ("paper", FINAL, ("scip_sum", "scip_sum")),  # the fair budget: the nodes CoPiEr Final spends
         ("paper", FINAL, ("gurobi", "gurobi")),
+        ("anchor", ("single", "milp"), ("scip", "scip")),
+        ("anchor", ("copier", "milp"), ("scip", "scip")),
+        ("anchor", ("single", "qcqp"), ("scip_qcqp", "scip_qcqp")),
+        ("anchor", ("copier", "qcqp"), ("scip_qcqp", "scip_qcqp")),
+        ("anchor", FINAL, ("scip_qcqp", "scip_qcqp")),  # the solver on the view whose paths win here
     ]),
 }
 #: the claim whose failure means node selection alone cannot beat the solver (family -> claim index)

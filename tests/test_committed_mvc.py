@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 RUNS = RESULTS / "mvc" / "100-200"
-METHODS = ("copier", "single", "retrospective", "scip", "approx")
+METHODS = ("copier", "single", "retrospective", "oracle", "scip", "approx", "greedy", "greedy_pruned")
 
 
 def _plan(method: str):
@@ -43,17 +43,28 @@ def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes():
         assert test["objective"].notna().all(), method
 
 
-def test_committed_mvc_table_and_figure_regenerate_byte_for_byte(tmp_path):
-    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "comb_table.py"), "--family", "mvc", "--results",
-                        str(RESULTS), "--out", str(tmp_path), "--figure", str(tmp_path / "mvc.png")],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    for name in ("mvc.md", "mvc.csv"):
+def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
+    for script, extra in (("comb_table.py", ["--figure", str(tmp_path / "mvc.png")]), ("comb_claims.py", [])):
+        p = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--family", "mvc", "--results",
+                            str(RESULTS), "--out", str(tmp_path), *extra], capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+    for name in ("mvc.md", "mvc.csv", "mvc_claims.md", "mvc_claims.csv"):
         assert (tmp_path / name).read_bytes() == (RESULTS / "tables" / name).read_bytes(), name
     assert (tmp_path / "mvc.png").read_bytes() == (RESULTS / "figures" / "mvc.png").read_bytes()
 
 
-@pytest.mark.parametrize("method,n", [("approx", 45), ("scip", 3)])
+def test_readme_copies_the_generated_mvc_tables():
+    from test_committed_results import tables
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for name in ("mvc.md", "mvc_claims.md"):
+        found = tables((RESULTS / "tables" / name).read_text(encoding="utf-8"))
+        assert found, name
+        for t in found:
+            assert t in readme, f"README's copy of a table of {name} differs: run make table-mvc"
+
+
+@pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3), ("oracle", 1)])
 def test_committed_baseline_rows_are_what_the_code_solves(method, n):
     from copier_run.combinatorial.mvc_run import MVC
 

@@ -18,7 +18,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 RUNS = RESULTS / "path_planning" / "code_n20"
-METHODS = ("copier", "single", "retrospective", "scip")
+METHODS = ("copier", "single", "retrospective", "scip", "scip_qcqp", "scip_sum")
 
 
 def _plan(method: str):
@@ -68,22 +68,35 @@ def test_every_committed_path_passes_the_checker_with_its_reported_crossings(met
     assert n > 0
 
 
-def test_committed_path_table_and_figure_regenerate_byte_for_byte(tmp_path):
-    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "comb_table.py"), "--family", "path_planning",
-                        "--results", str(RESULTS), "--out", str(tmp_path), "--figure", str(tmp_path / "path.png")],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    for name in ("path.md", "path.csv"):
+def test_committed_path_tables_and_figure_regenerate_byte_for_byte(tmp_path):
+    for script, extra in (("comb_table.py", ["--figure", str(tmp_path / "path.png")]), ("comb_claims.py", [])):
+        p = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--family", "path_planning",
+                            "--results", str(RESULTS), "--out", str(tmp_path), *extra],
+                           capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+    for name in ("path.md", "path.csv", "path_claims.md", "path_claims.csv"):
         assert (tmp_path / name).read_bytes() == (RESULTS / "tables" / name).read_bytes(), name
     assert (tmp_path / "path.png").read_bytes() == (RESULTS / "figures" / "path.png").read_bytes()
 
 
-def test_committed_scip_rows_are_what_the_code_solves():
+def test_readme_copies_the_generated_path_tables():
+    from test_committed_results import tables
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for name in ("path.md", "path_claims.md"):
+        found = tables((RESULTS / "tables" / name).read_text(encoding="utf-8"))
+        assert found, name
+        for t in found:
+            assert t in readme, f"README's copy of a table of {name} differs: run make table-path"
+
+
+@pytest.mark.parametrize("method,n", [("scip", 2), ("scip_qcqp", 1)])
+def test_committed_scip_rows_are_what_the_code_solves(method, n):
     from copier_run.combinatorial.path_run import PATH
 
-    plan, rows = _plan("scip")
+    plan, rows = _plan(method)
     test = rows[(rows["split"] == "test")].set_index("map")
-    for m in PATH.instances(plan)["test"][:2]:
+    for m in PATH.instances(plan)["test"][:n]:
         r = PATH.baseline(plan, m)
         assert (r.objective, r.nodes) == (test.loc[m.name, "objective"], test.loc[m.name, "nodes"]), m.name
 

@@ -46,18 +46,28 @@ learner_b: null
 graph_learner:
   embed_dim: 64
   rounds: 5
+  reg_hidden: 32
+  msg_scale: mean_degree
   learning_rate: 0.0001
-  batch_size: 64
-  n_step: 5
+  batch_size: 48
+  demo_batch_size: 16
+  n_step: 2
   target_every: 1000
-  eps_start: 1.0
-  eps_end: 0.05
-  eps_steps: 4000
+  eps_start: 0.1
+  eps_end: 0.01
+  eps_steps: 1200
+  buffer_size: 50000
+  warmup_episodes: 100
+  play_every: 10
+  play_episodes: 2
+  select_every: 50
   margin: 0.8
-  demo_c: 0.2
+  demo_c: 5.0
   demo_decay: 0.05
-  steps_per_round: 1000
-  bc_steps: 20
+  bc_lr: 0.001
+  grad_clip: 10.0
+  steps_per_round: 300
+  bc_steps: 800
 ilp_learner:
   hidden:
   - 64
@@ -68,6 +78,8 @@ ilp_learner:
   patience: 5
   beta: 0.3
   passes: 2
+milp_learner: null
+qcqp_learner: null
 exchange:
   mode: interactive
   loss: kl

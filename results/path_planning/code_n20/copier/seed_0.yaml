@@ -4,8 +4,8 @@ env:
   waypoints: 20
   directions: 50
   sigma2: 0.0001
-  delta: 0.005
-  big_m: 10000.0
+  risk_bound: 0.005
+  big_m: null
   milp_node_budget: 500
   qcqp_node_budget: 5000
   instance_seed: 0

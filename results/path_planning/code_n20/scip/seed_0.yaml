@@ -17,7 +17,7 @@ env:
   rounds: 4
   label_time_limit: 10.0
   best_time_limit: 10.0
-  label_jobs: 1
+  label_jobs: 2
   data_dir: results/path_planning
 views:
   split: default
