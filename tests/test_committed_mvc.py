@@ -64,7 +64,8 @@ def test_readme_copies_the_generated_mvc_tables():
             assert t in readme, f"README's copy of a table of {name} differs: run make table-mvc"
 
 
-@pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3), ("oracle", 1)])
+@pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3),
+                                      ("oracle", 1)])
 def test_committed_baseline_rows_are_what_the_code_solves(method, n):
     from copier_run.combinatorial.mvc_run import MVC
 

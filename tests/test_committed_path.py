@@ -1,5 +1,5 @@
 """The committed path-planning reproduction (experiment=path_figure): every committed path passes the
-independent checker with the crossings its row reports, the table and figure are what comb_table.py
+independent checker (path_check.py) at the cost its row reports, the table and figure are what comb_table.py
 makes from the committed CSVs, and the code still makes those CSVs (the SCIP baseline's test rows
 re-solved, and the co-trained views' first round-1 solves re-run from the committed round-0 ranking
 models; DAgger's aggregated pairs beside them, 19 MB, are not committed and solving needs none)."""
@@ -45,8 +45,11 @@ def test_every_method_is_committed_at_the_documented_scale():
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_every_committed_path_passes_the_checker_with_its_reported_crossings(method):
-    from copier_run.combinatorial import path
+def test_every_committed_path_passes_the_checker_and_costs_its_length(method):
+    # path_check.check_path: the one definition of feasible (start, goal, moves, every point of every
+    # segment at its margin from every true rectangle) and the checker's own Euclidean length, which
+    # must be the file's cost and the CSV's objective.
+    from copier_run.combinatorial import path_check
     from copier_run.combinatorial.path_run import PATH, plan_spec
 
     plan, rows = _plan(method)
@@ -61,9 +64,9 @@ def test_every_committed_path_passes_the_checker_with_its_reported_crossings(met
         if d["cost"] is None:
             assert math.isnan(row["objective"])
             continue
-        v = path.check_path(maps[d["map"]].m, d["waypoints"], d["cost"], spec)
+        v = path_check.check_path(maps[d["map"]].m, d["waypoints"], d["cost"], spec)
         assert v.feasible, (p, v.reason)
-        assert (row["objective"], int(row["crossings"])) == (d["cost"], v.crossings), p
+        assert row["objective"] == d["cost"] and abs(v.length - d["cost"]) <= 1e-9 * max(1.0, v.length), p
         n += 1
     assert n > 0
 

@@ -19,8 +19,8 @@ graph labelled with their optima, 5 evaluation graphs, all disjoint (different g
 
 What is true (measured, see the numbers at each assertion) is not what the issue hoped: on the
 production model the trained selector is not better than an untrained RankNet, and loses to SCIP's
-default by about one percentage point of primal gap, as the 100-200 reproduction does (learned ILP
-views 1.33 %, SCIP's default 0.92 % at 100 nodes). The tests assert what holds and what a broken
+default by about one percentage point of primal gap, as the 100-200 reproduction does (ILP (DAgger)
+1.50 %, ILP (CoPiEr) 1.60 %, SCIP's default 0.92 % at 100 nodes). The tests assert what holds and what a broken
 selector would break; the hoped-for "trained beats untrained" is a strict xfail, so that it is
 noticed (XPASS fails the run) the day node selection learns something SCIP's heuristics do not find.
 """
@@ -148,10 +148,14 @@ def test_trained_selector_is_within_tolerance_of_scip_default(measured):
     # Measured (this file's settings; optima 59 69 69 70 68): mean primal gap trained 2.36 %, untrained
     # 1.74 %, SCIP default 1.20 % (vertices above the optimum per graph: trained 1 2 2 2 1, untrained
     # 0 1 1 2 2, default 1 1 0 2 0). The learned selector loses to the default (by 1.16 points), as in
-    # the reproduction (1.33 % against 0.92 % at 100 nodes on 100-200 vertices); the bound keeps it
+    # the reproduction (ILP (DAgger) 1.50 % against 0.92 % at 100 nodes on 100-200 vertices); the bound keeps it
     # from losing more: at most 1.5 points of mean primal gap behind SCIP's default, about one vertex
     # on one graph of slack (1/69 over 5 graphs = 0.29 points). What it cannot catch: a selector with
-    # random scores, since the untrained RankNet is one and is inside the bound (1.74 % <= 2.70 %).
+    # random scores, since the untrained RankNet is one and is inside the bound (1.74 % <= 2.70 %), nor a
+    # reversed ranking: measured with the trained scores negated (the untrained net and the default
+    # untouched), the covers were 59 71 71 70 68, mean primal gap 1.16 %, better than the trained order;
+    # the file then fails only through the strict xfail below passing (the reversed order beats the
+    # untrained net). Reversing what DAgger learned helps: the defect issue 16 names is in the learning.
     _, gap = measured
     assert gap["trained"] <= gap["default"] + 0.015, gap
 

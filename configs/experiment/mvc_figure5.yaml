@@ -1,9 +1,9 @@
 # @package _global_
 # Figure 5 at the 100-200 scale: the paper's split sizes (15 labelled, 60 unlabelled in 4 rounds of
 # 15, 30 validation, 45 test) and the original code's node budget for this scale (100 nodes).
-#   copier-run -m env=mvc experiment=mvc_figure5 method=copier,single,retrospective,scip,approx
+#   copier-run -m env=mvc experiment=mvc_figure5 method=copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
 # (`make reproduce-mvc` adds gurobi when gurobipy is installed.)
-# Departures from the defaults, to fit about an hour on 2 cores (measured: README, "Minimum vertex cover"):
+# Departures from the defaults, for time (the wall times measured: README, "The committed reproduction"):
 # - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120);
 # - S2V-DQN: 300 DQN updates per round (default 2000), epsilon annealed over the run's 1200 updates
 #   (default 10000); with model selection every 50 updates on the 30 validation graphs (s2v.yaml).

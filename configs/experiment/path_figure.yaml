@@ -1,5 +1,5 @@
 # @package _global_
-# The path-planning figure (Section 6.3) at a scale that fits about an hour on 2 cores beside the
+# The path-planning figure (Section 6.3) at a scale that fits a few hours on 2 cores beside the
 # MVC reproduction: the authors' maps (18 squares of 0.075; the straight line is blocked on 80 % of
 # them, against 18 % for the appendix's tiny obstacles: results/path/path_maps.csv), 20 waypoints
 # (up to 18 x 20 x 4 = 1440 binaries per MILP; the paper's largest is 1512), the code's node budgets.
