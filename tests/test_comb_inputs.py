@@ -43,7 +43,8 @@ def mvc_set(tmp_path: Path) -> tuple[Path, Path]:
 
 def path_set(tmp_path: Path) -> tuple[Path, Path]:
     data = tmp_path / "data"
-    P.make_path_instances(data / "smoke" / "instances_0", "smoke", 0, ins.SplitSizes(1, 0, 0, 1))
+    P.make_path_instances(data / "smoke" / "instances_0", "smoke", 0, ins.SplitSizes(1, 0, 0, 1),
+                          P.PlanSpec(waypoints=8))  # experiment=path_smoke's planning model
     return data, data / "smoke" / "instances_0"
 
 
@@ -275,7 +276,7 @@ def test_a_map_with_a_malformed_obstacle(tmp_path, capsys, monkeypatch, damage):
 
 def test_a_path_label_that_is_not_json(tmp_path, capsys, monkeypatch):
     data, root = path_set(tmp_path)
-    folder = root / "labels_n8_d50_s0.0001_r0.005_m10000"  # the planning model's label folder (path_run)
+    folder = root / "labels_n8_d50_s0.0001_risk0.005_mtight"  # the planning model's label folder (path_run)
     folder.mkdir()
     label = folder / "test_000.label.json"
     label.write_text("{")

@@ -1,12 +1,14 @@
 # @package _global_
 # Figure 5 at the 100-200 scale: the paper's split sizes (15 labelled, 60 unlabelled in 4 rounds of
 # 15, 30 validation, 45 test) and the original code's node budget for this scale (100 nodes).
-#   copier-run -m env=mvc experiment=mvc_figure5 method=copier,single,retrospective,scip,approx
+#   copier-run -m env=mvc experiment=mvc_figure5 method=copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
 # (`make reproduce-mvc` adds gurobi when gurobipy is installed.)
-# Departures from the defaults, to fit about an hour on 2 cores (measured: README, "Minimum vertex cover"):
+# Departures from the defaults, for time (the wall times measured: README, "The committed reproduction"):
 # - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120);
-# - S2V-DQN: 1000 DQN steps per round (default 2000), epsilon annealed over the run's 4000 steps
-#   (default 20000, which would leave epsilon near 0.8 at the end of so short a run).
+# - S2V-DQN: 300 DQN updates per round (default 2000), epsilon annealed over the run's 1200 updates
+#   (default 10000); with model selection every 50 updates on the 30 validation graphs (s2v.yaml).
+#   Measured (method=single's training, one core): round 0 (800 cloning steps) 80-140 s, a DQN round
+#   70-100 s; validation 1.0118 after round 0, 1.0110 after round 1 (a 50-update checkpoint).
 # The graphs and their labels live beside the records (results/mvc/100-200/instances_0) and are
 # committed with them, so the committed run can be re-checked without relabelling.
 defaults:
@@ -20,8 +22,8 @@ env:
   best_time_limit: 20
   data_dir: results/mvc
 graph_learner:
-  steps_per_round: 1000
-  eps_steps: 4000
+  steps_per_round: 300
+  eps_steps: 1200
 results_dir: results
 seed: 0
 quiet: false

@@ -2,8 +2,9 @@
 
 A run's CSV is a function of its solution files (``seed_<n>.solutions/round_<r>/<method>/<name>.json``)
 and its instance set's labels; each solution file is re-checked by the family's independent checker
-when it is read (a cover that misses an edge, an objective that is not the cover's size, a waypoint
-inside an obstacle, a cost that is not the path's length, a file that is not JSON). The rows a run
+when it is read (a cover that misses an edge, an objective that is not the cover's size, a path
+segment within its risk margin of an obstacle, a cost that is not the path's length as
+``path_check`` measures it, a file that is not JSON). The rows a run
 must hold are known from its plan: the labelled rows (round 0), each round's batch x views, and the
 test instances x (views + ``final``), or the baseline's test rows (less the instances the solver's
 licence skipped, listed in the metadata).
@@ -34,7 +35,7 @@ from omegaconf import OmegaConf
 
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial.cotrain import Result
-from copier_run.combinatorial.experiment import CombPlan, csv_text, final_of, shared_data, solution_path
+from copier_run.combinatorial.experiment import CombPlan, csv_text, eval_split, final_of, shared_data, solution_path
 from copier_run.errors import DamagedError
 
 NEVER_COUNTED = "an invalid solution is never counted"
@@ -88,7 +89,8 @@ def _instances(plan: CombPlan, labelled: bool, cache: dict | None) -> tuple[dict
     if key not in cache:
         with shared_data(plan.data):
             sets = problem.instances(plan)
-            cache[key] = (sets, problem.labels(plan, "test", sets["test"]), None)
+            split = eval_split(plan.cfg.env)
+            cache[key] = (sets, problem.labels(plan, split, sets[split]), None)
     sets, test, lab = cache[key]
     if labelled and lab is None:
         with shared_data(plan.data):
@@ -123,6 +125,7 @@ def rebuild(plan: CombPlan, meta: dict, cache: dict | None = None) -> tuple[list
                 rows.append(problem.row(r, rnd, "unlabelled", {}))
                 sources.append(f"its solution file {path}")
     final_round = env.rounds + 1
+    split = eval_split(env)
     skipped = {str(s).split(":")[0] for s in meta.get("skipped", [])}  # "<name>: ... exceed the licence"
     missing = []
     for inst, _ in test:
@@ -136,11 +139,11 @@ def rebuild(plan: CombPlan, meta: dict, cache: dict | None = None) -> tuple[list
                 missing.append(path)
                 continue
             per.append(r)
-            rows.append(problem.row(r, final_round, "test", best))
+            rows.append(problem.row(r, final_round, split, best))
             sources.append(f"its solution file {path}")
         final = final_of(inst.name, per) if len(names) > 1 and len(per) == len(names) else None
         if final is not None:
-            rows.append(problem.row(final, final_round, "test", best))
+            rows.append(problem.row(final, final_round, split, best))
             sources.append("the better of its views' solutions")
     return rows, sources, missing
 
