@@ -32,7 +32,7 @@ default. If the oracle does not beat SCIP's default, node selection alone cannot
 comparison with the solver at that budget, and the table says so under the claims. The anchors (path
 planning): each learned view against SCIP's default node selection on the same view at that view's
 budget; and beside "CoPiEr Final beats SCIP on the MILP" at the MILP's budget, the fair one at both
-views' budgets added (the nodes CoPiEr Final spends).
+views' budgets added (the nodes CoPiEr Final spends), and CoPiEr Final against SCIP on the QCQP.
 """
 
 from __future__ import annotations
