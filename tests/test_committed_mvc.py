@@ -54,14 +54,9 @@ def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
 
 
 def test_readme_copies_the_generated_mvc_tables():
-    from test_committed_results import tables
+    from test_committed_results import assert_readme_copies
 
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    for name in ("mvc.md", "mvc_claims.md"):
-        found = tables((RESULTS / "tables" / name).read_text(encoding="utf-8"))
-        assert found, name
-        for t in found:
-            assert t in readme, f"README's copy of a table of {name} differs: run make table-mvc"
+    assert_readme_copies(("mvc.md", "mvc_claims.md"), "make table-mvc")
 
 
 @pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3),

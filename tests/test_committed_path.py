@@ -83,14 +83,9 @@ def test_committed_path_tables_and_figure_regenerate_byte_for_byte(tmp_path):
 
 
 def test_readme_copies_the_generated_path_tables():
-    from test_committed_results import tables
+    from test_committed_results import assert_readme_copies
 
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    for name in ("path.md", "path_claims.md"):
-        found = tables((RESULTS / "tables" / name).read_text(encoding="utf-8"))
-        assert found, name
-        for t in found:
-            assert t in readme, f"README's copy of a table of {name} differs: run make table-path"
+    assert_readme_copies(("path.md", "path_claims.md"), "make table-path")
 
 
 @pytest.mark.parametrize("method,n", [("scip", 2), ("scip_qcqp", 1)])

@@ -72,6 +72,16 @@ def tables(md: str) -> list[str]:
     return out
 
 
+def assert_readme_copies(names, make: str) -> None:
+    """Every markdown table of each generated file in results/tables/ stands in the README as it is."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for name in names:
+        found = tables((TABLES / name).read_text(encoding="utf-8"))
+        assert found, name
+        for t in found:
+            assert t in readme, f"README's copy of a table of {name} differs: run {make}"
+
+
 def test_readme_claims_and_sweep_tables_are_the_generated_ones():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     for name, n in (("control_claims.md", 1), ("sweep.md", 2)):
