@@ -47,8 +47,8 @@ def test_every_method_is_committed_at_the_documented_scale():
 @pytest.mark.parametrize("method", METHODS)
 def test_every_committed_path_passes_the_checker_and_costs_its_length(method):
     # path_check.check_path: the one definition of feasible (start, goal, moves, every point of every
-    # segment at its margin from every true rectangle) and the checker's own Euclidean length, which
-    # must be the file's cost and the CSV's objective.
+    # segment at its margin from every true rectangle); given the file's cost it also refuses a cost that
+    # is not the checker's own Euclidean length, so the CSV's objective must be that cost.
     from copier_run.combinatorial import path_check
     from copier_run.combinatorial.path_run import PATH, plan_spec
 
@@ -66,7 +66,7 @@ def test_every_committed_path_passes_the_checker_and_costs_its_length(method):
             continue
         v = path_check.check_path(maps[d["map"]].m, d["waypoints"], d["cost"], spec)
         assert v.feasible, (p, v.reason)
-        assert row["objective"] == d["cost"] and abs(v.length - d["cost"]) <= 1e-9 * max(1.0, v.length), p
+        assert row["objective"] == d["cost"], p
         n += 1
     assert n > 0
 
