@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc sweep-mvc table-sweep-mvc \
+.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc sweep-mvc table-sweep-mvc sweep-ilp table-sweep-ilp \
 	bench-mvc table-mvc fig-mvc smoke-path reproduce-path maps-path bench-path table-path fig-path clean
 
 install: $(STAMP)
@@ -84,6 +84,18 @@ sweep-mvc: install
 
 table-sweep-mvc: install
 	$(PY) scripts/comb_sweep.py --results results/sweeps/mvc --out results/tables
+
+# The held-out sweep that chose the ILP view's RankNet and DAgger settings (validation graphs only; rule
+# in the config), SCIP's default and the oracle on the same graphs for reference, then its table
+# (results/tables/sweep_ilp.{md,csv}).
+sweep-ilp: install
+	$(VENV)/bin/copier-run experiment=sweep_ilp
+	$(VENV)/bin/copier-run experiment=sweep_ilp hydra.mode=RUN method=scip results_dir=results/sweeps/ilp/reference
+	$(VENV)/bin/copier-run experiment=sweep_ilp hydra.mode=RUN method=oracle results_dir=results/sweeps/ilp/reference
+	$(MAKE) table-sweep-ilp
+
+table-sweep-ilp: install
+	$(PY) scripts/comb_sweep.py --sweep ilp --results results/sweeps/ilp --out results/tables
 
 # The learned node selector against SCIP's default (results/bench/nodesel.csv) and S2V-DQN's cover time.
 bench-mvc: install

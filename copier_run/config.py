@@ -372,3 +372,6 @@ def register() -> None:
     cs.store(group="schema/env", name="control", node=EnvConfig)
     cs.store(group="schema/env", name="mvc", node=MvcEnvConfig)
     cs.store(group="schema/env", name="path_planning", node=PathEnvConfig)
+    # ${join:${ilp_learner.hidden}} -> "64x64x64": a list in a folder name (experiment=sweep_ilp's results_dir)
+    if not OmegaConf.has_resolver("join"):
+        OmegaConf.register_new_resolver("join", lambda xs: "x".join(str(x) for x in xs))

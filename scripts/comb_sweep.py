@@ -1,6 +1,8 @@
-"""The held-out MVC sweep that chose the graph view's supervised-loss weight, and the choice its rule makes.
+"""The held-out MVC sweeps (the graph view's supervised-loss weight; the ILP view's RankNet and DAgger
+settings) and the choice each one's rule makes.
 
     python scripts/comb_sweep.py --results results/sweeps/mvc --out results/tables
+    python scripts/comb_sweep.py --sweep ilp --results results/sweeps/ilp --out results/tables
 
 Reads the runs of ``experiment=sweep_mvc`` (``<results>/demo_c<value>/mvc/<scale>/copier/seed_<n>``),
 each refused unless complete, its records holding (``copier_run.combinatorial.verify``, through
@@ -9,6 +11,14 @@ writes ``sweep_mvc.md`` and ``sweep_mvc.csv`` (tidy: scale, demo_c, method, prim
 chosen). The rule (configs/experiment/sweep_mvc.yaml): the demo_c whose CoPiEr Final has the
 smallest mean primal gap to the validation labels (ties: the smaller demo_c). Every setting must
 have every validation graph: a missing or bad run is one line on stderr and exit 1, nothing written.
+
+``--sweep ilp`` reads the runs of ``experiment=sweep_ilp`` (``<results>/hidden<w>_passes<p>_beta<b>/
+mvc/<scale>/single/seed_<n>``: round 0 only, the ILP view scored on the validation graphs) and the
+reference runs beside them (``<results>/reference``: SCIP's default and the oracle selector on the
+same graphs), and writes ``sweep_ilp.md`` and ``sweep_ilp.csv`` (tidy: scale, hidden, passes, beta,
+method, primal_gap_mean, n, chosen). The rule (configs/experiment/sweep_ilp.yaml): the setting whose
+ILP (DAgger) has the smallest mean primal gap to the validation labels; ties: fewer DAgger passes,
+then fewer network weights, then the smaller beta.
 """
 
 from __future__ import annotations
@@ -25,6 +35,9 @@ import comb_table  # noqa: E402
 
 PROG = "comb_sweep"
 COLUMNS = ["scale", "demo_c", "method", "primal_gap_mean", "n", "chosen"]
+ILP_COLUMNS = ["scale", "hidden", "passes", "beta", "method", "primal_gap_mean", "n", "chosen"]
+#: the reference runs of the ILP sweep: (run method, row method) -> label
+REFERENCE = [(("scip", "scip"), "SCIP (same node budget)"), (("oracle", "oracle"), "Oracle node selection (same node budget)")]
 METHODS = [("final", "CoPiEr Final"), ("graph", "Graph (CoPiEr)"), ("ilp", "ILP (CoPiEr)")]
 
 
@@ -76,11 +89,102 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# ------------------------------------------------------------------------------------- the ILP sweep
+
+
+def ilp_name(hidden, passes: int, beta: float) -> str:
+    """A setting's folder (configs/experiment/sweep_ilp.yaml's results_dir)."""
+    return f"hidden{'x'.join(str(h) for h in hidden)}_passes{passes}_beta{beta}"
+
+
+def n_weights(hidden, n_features: int) -> int:
+    """Weights and biases of a RankNet with these hidden widths (ranknet._mlp: Linear layers, one output)."""
+    widths = [n_features, *hidden, 1]
+    return sum(a * b + b for a, b in zip(widths, widths[1:]))
+
+
+def ilp_setting(folder: Path) -> tuple[tuple, pd.DataFrame]:
+    """(hidden, passes, beta) of one setting's folder (its runs' config, checked against the folder's
+    name) and its validation rows."""
+    configs = sorted(folder.glob("mvc/*/single/seed_*.yaml"))
+    if not configs:
+        fail(f"{folder}: no method=single run of experiment=sweep_ilp")
+    keys = set()
+    for path in configs:
+        cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
+        ilp, env = cfg["ilp_learner"], cfg["env"]
+        if env["rounds"] != 0:
+            fail(f"{path}: env.rounds is {env['rounds']}; the sweep scores round 0's model (env.rounds=0)")
+        keys.add((tuple(ilp["hidden"]), int(ilp["passes"]), float(ilp["beta"])))
+    if len(keys) != 1 or ilp_name(*next(iter(keys))) != folder.name:
+        fail(f"{folder}: its runs have ilp_learner (hidden, passes, beta) {sorted(keys)}, not the folder's name")
+    return next(iter(keys)), comb_table.load(folder, "mvc", split="validation")
+
+
+def ilp_compute(frames: dict[tuple, pd.DataFrame], reference: pd.DataFrame | None, n_features: int) -> list[dict]:
+    rows = []
+    for (hidden, passes, beta), d in sorted(frames.items()):
+        for scale in sorted(d["scale"].unique()):
+            g = d[(d["scale"] == scale) & (d["run"] == "single") & (d["method"] == "ilp")]
+            rows.append({"scale": scale, "hidden": "x".join(map(str, hidden)), "passes": passes, "beta": beta,
+                         "method": "ILP (DAgger), round 0", "primal_gap_mean": float(g["gap"].mean()), "n": len(g),
+                         "chosen": False, "_key": (hidden, passes, beta)})
+    if len({(r["scale"], r["n"]) for r in rows}) != len({r["scale"] for r in rows}):
+        fail(f"the settings scored different numbers of validation graphs: {sorted({(r['scale'], r['n']) for r in rows})}")
+    for scale in {r["scale"] for r in rows}:
+        mine = [r for r in rows if r["scale"] == scale]
+        # ties: fewer DAgger passes, then fewer network weights, then the smaller beta
+        best = min(mine, key=lambda r: (r["primal_gap_mean"], r["passes"], n_weights(r["_key"][0], n_features), r["beta"]))
+        best["chosen"] = True
+    for r in rows:
+        del r["_key"]
+    if reference is not None:
+        for scale in sorted(reference["scale"].unique()):
+            for (run, method), label in REFERENCE:
+                g = reference[(reference["scale"] == scale) & (reference["run"] == run) & (reference["method"] == method)]
+                if len(g):
+                    rows.append({"scale": scale, "hidden": "", "passes": "", "beta": "", "method": label,
+                                 "primal_gap_mean": float(g["gap"].mean()), "n": len(g), "chosen": False})
+    return rows
+
+
+def ilp_markdown(rows: list[dict]) -> str:
+    lines = ["| scale | ilp_learner.hidden | ilp_learner.passes | ilp_learner.beta | method | "
+             "mean primal gap to the validation label | n | chosen |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        beta = f"{r['beta']:g}" if r["beta"] != "" else ""
+        lines.append(f"| {r['scale']} | {r['hidden']} | {r['passes']} | {beta} | {r['method']} | "
+                     f"{r['primal_gap_mean']:.4f} | {r['n']} | {'yes' if r['chosen'] else ''} |")
+    return "\n".join(lines) + "\n"
+
+
+def ilp_main(results: Path, out: Path) -> int:
+    from copier_run.combinatorial.nodesel import N_FEATURES
+
+    folders = sorted(f for f in results.glob("hidden*") if f.is_dir())
+    if not folders:
+        fail(f"no experiment=sweep_ilp runs under {results} (make sweep-ilp)")
+    frames = dict(ilp_setting(f) for f in folders)
+    ref = results / "reference"
+    reference = comb_table.load(ref, "mvc", split="validation") if ref.is_dir() else None
+    rows = ilp_compute(frames, reference, N_FEATURES)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep_ilp.md").write_text(ilp_markdown(rows))
+    pd.DataFrame(rows, columns=ILP_COLUMNS).to_csv(out / "sweep_ilp.csv", index=False)
+    print(ilp_markdown(rows), end="")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    p.add_argument("--results", type=Path, default=Path("results/sweeps/mvc"))
+    p.add_argument("--sweep", choices=("mvc", "ilp"), default="mvc",
+                   help="mvc: graph_learner.demo_c (experiment=sweep_mvc); ilp: the ILP view's settings (experiment=sweep_ilp)")
+    p.add_argument("--results", type=Path, default=None, help="default: results/sweeps/<sweep>")
     p.add_argument("--out", type=Path, default=Path("results/tables"))
     a = p.parse_args(argv)
+    a.results = a.results or Path("results/sweeps") / a.sweep
+    if a.sweep == "ilp":
+        return ilp_main(a.results, a.out)
     folders = sorted(f for f in a.results.glob("demo_c*") if f.is_dir())
     if not folders:
         fail(f"no experiment=sweep_mvc runs under {a.results} (make sweep-mvc)")

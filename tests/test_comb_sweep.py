@@ -128,3 +128,82 @@ def test_the_shipped_demo_c_is_the_committed_sweeps_choice():
     best = min(scores, key=lambda c: (scores[c], c))
     shipped = yaml.safe_load((ROOT / "configs" / "graph_learner" / "s2v.yaml").read_text())["demo_c"]
     assert shipped == best, scores
+
+
+# ---------------------------------------------------------------- the ILP view's sweep (experiment=sweep_ilp)
+
+#: TINY_MVC's validation scoring at round 0 only, as experiment=sweep_ilp runs it
+ROUND_0 = [*ON_VALIDATION, "env.rounds=0", "method=single", "graph_learner.bc_steps=0"]
+
+
+def test_a_round_0_run_pretrains_then_scores_and_its_rerun_holds(tmp_path):
+    r = ok(run_cli(tmp_path, *ROUND_0, f"env.data_dir={tmp_path / 'data'}"))
+    stem = r.res / "mvc" / "20-40" / "single" / "seed_0"
+    rows = pd.read_csv(stem.with_suffix(".csv"))
+    # no co-training round: the labels, then the round-0 models' solves of the 2 validation graphs
+    assert set(rows["split"]) == {"labelled", "validation"}
+    assert set(rows.loc[rows["split"] == "validation", "round"]) == {1}
+    assert sorted(p.name for p in stem.with_suffix(".models").iterdir()) == ["round_0"]
+    assert sorted(p.name for p in stem.with_suffix(".solutions").iterdir()) == ["round_1"]
+    unlabelled = tmp_path / "data" / "20-40" / "instances_0" / "unlabelled"
+    assert not list(unlabelled.glob("*.label.json"))  # the unlabelled graphs are not used
+    again = ok(run_cli(tmp_path, *[a for a in ROUND_0 if a != "quiet=true"], f"env.data_dir={tmp_path / 'data'}"))
+    assert "complete:" in again.stdout
+
+
+def _ilp_frame(gaps: list[float]) -> pd.DataFrame:
+    return pd.DataFrame([{"scale": "100-200", "run": "single", "method": "ilp", "instance": f"val_{i:03d}", "gap": g}
+                         for i, g in enumerate(gaps)])
+
+
+def test_the_ilp_rule_takes_the_smallest_gap_then_fewer_passes_weights_and_beta():
+    # by hand: means 0.02 (64x64x64, 2, 0.3), 0.01 (32x32, 4, 0.7), 0.01 (32x32, 2, 0.7), 0.03 (32x32, 2, 0.3)
+    frames = {((64, 64, 64), 2, 0.3): _ilp_frame([0.02, 0.02]), ((32, 32), 4, 0.7): _ilp_frame([0.0, 0.02]),
+              ((32, 32), 2, 0.7): _ilp_frame([0.02, 0.0]), ((32, 32), 2, 0.3): _ilp_frame([0.03, 0.03])}
+    rows = comb_sweep.ilp_compute(frames, None, n_features=14)
+    chosen = [(r["hidden"], r["passes"], r["beta"]) for r in rows if r["chosen"]]
+    assert chosen == [("32x32", 2, 0.7)]  # tied with passes 4 at 0.01: the fewer passes
+    # weights: 14 features -> 32 -> 32 -> 1 is 14*32+32 + 32*32+32 + 32+1 = 1569 against
+    # 14*64+64 + 2*(64*64+64) + 64+1 = 9345 for 64x64x64: on a tie of gap and passes, the smaller net
+    assert comb_sweep.n_weights((32, 32), 14) == 1569 and comb_sweep.n_weights((64, 64, 64), 14) == 9345
+    tie = {((64, 64, 64), 2, 0.3): _ilp_frame([0.01]), ((32, 32), 2, 0.7): _ilp_frame([0.01])}
+    assert [r["hidden"] for r in comb_sweep.ilp_compute(tie, None, 14) if r["chosen"]] == ["32x32"]
+    beta_tie = {((32, 32), 2, 0.7): _ilp_frame([0.01]), ((32, 32), 2, 0.3): _ilp_frame([0.01])}
+    assert [r["beta"] for r in comb_sweep.ilp_compute(beta_tie, None, 14) if r["chosen"]] == [0.3]
+
+
+def test_the_ilp_sweep_runs_the_figures_settings_but_the_swept_keys_at_round_0_on_validation():
+    sweep, figure = preset("sweep_ilp"), preset("mvc_figure5", "env=mvc")
+    assert dict(sweep.hydra.sweeper.params) == {"ilp_learner.hidden": "[64,64,64],[32,32]",
+                                                 "ilp_learner.passes": "2,4", "ilp_learner.beta": "0.3,0.7"}
+    assert sweep.hydra.mode.name == "MULTIRUN"
+    assert sweep.env.eval_split.value == "validation" and sweep.env.rounds == 0 and sweep.method.value == "single"
+    assert sweep.seed == figure.seed
+    a, b = dict(sweep.env), dict(figure.env)
+    for key in ("eval_split", "rounds"):
+        a.pop(key), b.pop(key)
+    assert a == b
+    assert dict(sweep.ilp_learner) == dict(figure.ilp_learner)  # but the swept keys, set per job
+    assert figure.env.data_dir == sweep.env.data_dir == "results/mvc"  # the same graphs and labels
+
+
+def test_the_shipped_ranknet_settings_are_the_committed_sweeps_choice():
+    folder = ROOT / "results" / "sweeps" / "ilp"
+    if not folder.exists():
+        pytest.skip("the sweep's records are not committed yet (make sweep-ilp)")
+    # the rule, written out again here over the committed CSVs and configs: ILP (DAgger)'s mean
+    # validation gap; ties: fewer passes, then fewer weights (14 features, one output), then smaller beta
+    scores = {}
+    for csv in sorted(folder.glob("hidden*/mvc/100-200/single/seed_0.csv")):
+        d = pd.read_csv(csv)
+        assert "test" not in set(d["split"]) and "unlabelled" not in set(d["split"])
+        ilp = d[(d["split"] == "validation") & (d["method"] == "ilp")]
+        assert len(ilp) == 30
+        cfg = yaml.safe_load(csv.with_suffix(".yaml").read_text())["ilp_learner"]
+        widths = [14, *cfg["hidden"], 1]
+        weights = sum(a * b + b for a, b in zip(widths, widths[1:]))
+        scores[(tuple(cfg["hidden"]), cfg["passes"], cfg["beta"])] = (ilp["gap"].mean(), cfg["passes"], weights, cfg["beta"])
+    assert len(scores) == 8
+    hidden, passes, beta = min(scores, key=scores.get)
+    shipped = yaml.safe_load((ROOT / "configs" / "ilp_learner" / "ranknet.yaml").read_text())
+    assert (tuple(shipped["hidden"]), shipped["passes"], shipped["beta"]) == (hidden, passes, beta), scores

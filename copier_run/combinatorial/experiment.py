@@ -108,7 +108,8 @@ def shared_data(folder: Path):
 def check_common(cfg, noun: str) -> None:
     """Checks every combinatorial family needs: split sizes, rounds, time limits, gurobipy."""
     env = cfg.env
-    for key, lo, hi in (("rounds", 1, 1000), ("instance_seed", 0, 2**31 - 1), ("label_jobs", 1, 256)):
+    # rounds 0: round 0's pretraining only, then the evaluation (the unlabelled instances unused)
+    for key, lo, hi in (("rounds", 0, 1000), ("instance_seed", 0, 2**31 - 1), ("label_jobs", 1, 256)):
         if not lo <= env[key] <= hi:
             raise ConfigError(f"env.{key}", env[key], f"must lie in [{lo}, {hi}]")
     for key in ("labelled", "unlabelled", "validation", "test"):
@@ -116,7 +117,7 @@ def check_common(cfg, noun: str) -> None:
             raise ConfigError(f"env.sizes.{key}", env.sizes[key], "must lie in [0, 10000]")
     if env.sizes.labelled < 1 or env.sizes.test < 1:
         raise ConfigError("env.sizes", dict(env.sizes), f"needs at least one labelled and one test {noun}")
-    if env.sizes.unlabelled % env.rounds:
+    if env.rounds and env.sizes.unlabelled % env.rounds:
         raise ConfigError("env.sizes.unlabelled", env.sizes.unlabelled,
                           f"must split into env.rounds={env.rounds} equal batches (one per round)")
     for key in ("label_time_limit", "best_time_limit"):
@@ -423,7 +424,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         done = 0
         say(f"round 0 (pretraining on the labelled instances) done ({time.perf_counter() - t0:.0f} s)")
     unlabelled = sets["unlabelled"]
-    batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled else [[]] * env.rounds
+    batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled and env.rounds else [[]] * env.rounds
 
     def solve(rnd: int, method: str, inst, how, last: bool = False) -> Result:
         at(f"in round {rnd} at instance {inst.name}" if rnd <= env.rounds else f"in the test solves at instance {inst.name}",

@@ -113,7 +113,7 @@ def rebuild(plan: CombPlan, meta: dict, cache: dict | None = None) -> tuple[list
     rows = [problem.row(replace(r, method="label"), 0, "labelled", {}) for _, r in labelled]
     sources = ["its label"] * len(rows)
     unlabelled = sets["unlabelled"]
-    batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled else [[]] * env.rounds
+    batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled and env.rounds else [[]] * env.rounds
     for rnd in range(1, env.rounds + 1) if names else ():
         for inst in batches[rnd - 1]:
             for name in names:
