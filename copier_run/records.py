@@ -238,10 +238,34 @@ def diff_configs(old: dict, new: dict, prefix: str = "") -> list[str]:
     return out
 
 
+def numerics_id() -> str:
+    """The machine kind a run's floats depend on beyond the code and the pinned packages: architecture,
+    CPU vendor and the widest vector instruction set torch, numpy and MKL dispatch to at run time
+    (``x86_64-GenuineIntel-avx512``, ``x86_64-AuthenticAMD-avx2``). The same code gives bit-identical
+    rows on the same kind; on another kind the last bits of float sums differ, an RL run drifts from
+    the first update and SCIP may end at another of equally good nodes (measured: README, "Records")."""
+    vendor, flags = "unknown", set()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                if key.strip() == "vendor_id":
+                    vendor = value.strip()
+                elif key.strip() == "flags":
+                    flags = set(value.split())
+                    break
+    except OSError:
+        pass
+    isa = ("avx512" if {"avx512f", "avx512bw", "avx512vl", "avx512dq"} <= flags else
+           "avx2" if {"avx2", "fma"} <= flags else "baseline")
+    return f"{platform.machine()}-{vendor}-{isa}"
+
+
 def metadata_dict() -> dict:
-    """Package versions, git commit and host, for the run's JSON."""
+    """Package versions, git commit, host and machine kind (numerics_id), for the run's JSON."""
     versions = {}
-    for pkg in ("copier-run", "torch", "stable-baselines3", "gymnasium", "mujoco", "hydra-core", "numpy", "pandas"):
+    for pkg in ("copier-run", "torch", "stable-baselines3", "gymnasium", "mujoco", "hydra-core", "numpy", "pandas",
+                "PySCIPOpt"):
         try:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
@@ -257,5 +281,6 @@ def metadata_dict() -> dict:
         "git_commit": commit,
         "host": socket.gethostname(),
         "platform": platform.platform(),
+        "numerics": numerics_id(),
         "python": platform.python_version(),
     }

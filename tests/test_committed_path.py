@@ -15,6 +15,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+import reruns
+
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 RUNS = RESULTS / "path_planning" / "code_n20"
@@ -93,10 +95,18 @@ def test_committed_scip_rows_are_what_the_code_solves(method, n):
     from copier_run.combinatorial.path_run import PATH
 
     plan, rows = _plan(method)
-    test = rows[(rows["split"] == "test")].set_index("map")
+    keys = ["round", "split", "map", "method"]
+    solved = []
     for m in PATH.instances(plan)["test"][:n]:
         r = PATH.baseline(plan, m)
-        assert (r.objective, r.nodes) == (test.loc[m.name, "objective"], test.loc[m.name, "nodes"]), m.name
+        solved.append({"round": plan.cfg.env.rounds + 1, "split": "test", "map": m.name, "method": method,
+                       "objective": r.objective, "nodes": r.nodes})
+    if reruns.recording():
+        reruns.record(RUNS / method / "seed_0", pd.DataFrame(solved), keys)
+    test = reruns.expected(RUNS / method / "seed_0", rows, keys)  # this machine kind's rows where recorded (tests/reruns.py)
+    test = test[test["split"] == "test"].set_index("map")
+    for s in solved:
+        assert (s["objective"], s["nodes"]) == (test.loc[s["map"], "objective"], test.loc[s["map"], "nodes"]), s["map"]
 
 
 def test_committed_copier_round_1_starts_as_the_round_0_models_solve():
@@ -109,11 +119,18 @@ def test_committed_copier_round_1_starts_as_the_round_0_models_solve():
     for v in views:
         v.load(models_dir(plan, 0) / f"{v.name}.pt")
     batch = instlib.unlabelled_batches(PATH.instances(plan)["unlabelled"], plan.cfg.env.rounds)[0][:2]
-    first = rows[(rows["round"] == 1)].set_index(["map", "method"])
+    keys = ["round", "split", "map", "method"]
+    solved = {(m.name, v.name): v.solve(m) for m in batch for v in views}
+    if reruns.recording():
+        reruns.record(RUNS / "copier" / "seed_0", pd.DataFrame([{"round": 1, "split": "unlabelled", "map": k[0], "method": k[1],
+                                                "objective": r.objective if r.feasible else math.nan, "nodes": r.nodes}
+                                               for k, r in solved.items()]), keys)
+    expected = reruns.expected(RUNS / "copier" / "seed_0", rows, keys)  # this machine kind's rows where recorded (tests/reruns.py)
+    first = expected[(expected["round"] == 1)].set_index(["map", "method"])
     assert first.loc[[(m.name, v.name) for m in batch for v in views], "objective"].notna().sum() >= 3
-    for m, v in ((m, v) for m in batch for v in views):
-        r = v.solve(m)
-        row = first.loc[(m.name, v.name)]
+    for (name, view), r in solved.items():
+        v = next(x for x in views if x.name == view)
+        row = first.loc[(name, view)]
         assert r.nodes == row["nodes"], v.name
         if r.feasible:
             assert r.objective == row["objective"], v.name
