@@ -207,3 +207,15 @@ def test_the_shipped_ranknet_settings_are_the_committed_sweeps_choice():
     hidden, passes, beta = min(scores, key=scores.get)
     shipped = yaml.safe_load((ROOT / "configs" / "ilp_learner" / "ranknet.yaml").read_text())
     assert (tuple(shipped["hidden"]), shipped["passes"], shipped["beta"]) == (hidden, passes, beta), scores
+
+
+def test_the_ilp_sweeps_table_regenerates_and_the_readme_copies_it(tmp_path):
+    from test_committed_results import assert_readme_copies
+
+    if not (ROOT / "results" / "sweeps" / "ilp").exists():
+        pytest.skip("the sweep's records are not committed yet (make sweep-ilp)")
+    assert comb_sweep.main(["--sweep", "ilp", "--results", str(ROOT / "results" / "sweeps" / "ilp"),
+                            "--out", str(tmp_path)]) == 0
+    for name in ("sweep_ilp.md", "sweep_ilp.csv"):
+        assert (tmp_path / name).read_bytes() == (ROOT / "results" / "tables" / name).read_bytes(), name
+    assert_readme_copies(("sweep_ilp.md",), "make table-sweep-ilp")

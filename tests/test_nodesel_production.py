@@ -105,7 +105,7 @@ def measured():
     train, val, evaluation = ([graph(s) for s in seeds] for seeds in (TRAIN_SEEDS, VAL_SEEDS, EVAL_SEEDS))
     best = {g.name: optimum(g.G) for g in train + val + evaluation}
 
-    cfg = OmegaConf.load(CONFIG)  # the shipped RankNet settings: 3 x 64, 50 epochs, 2 DAgger passes, beta 0.3
+    cfg = OmegaConf.load(CONFIG)  # the shipped RankNet settings: 2 x 32, 50 epochs, 2 DAgger passes, beta 0.3
     trained = IlpView(cfg, SEED, BUDGET)
     trained.set_validation([(g, best[g.name]) for g in val])
     trained.pretrain([(g, best[g.name]) for g in train])  # round 0 of the ILP view: labels as demonstrations
@@ -145,14 +145,15 @@ def test_no_cover_is_smaller_than_the_optimum(measured):
 
 
 def test_trained_selector_is_within_tolerance_of_scip_default(measured):
-    # Measured (this file's settings; optima 59 69 69 70 68): mean primal gap trained 2.36 %, untrained
-    # 1.74 %, SCIP default 1.20 % (vertices above the optimum per graph: trained 1 2 2 2 1, untrained
-    # 0 1 1 2 2, default 1 1 0 2 0). The learned selector loses to the default (by 1.16 points), as in
+    # Measured (this file's settings, the shipped 2 x 32 RankNet; optima 59 69 69 70 68): mean primal gap
+    # trained 2.08 %, untrained 1.73 %, SCIP default 1.20 % (vertices above the optimum per graph: trained
+    # 1 2 1 1 2, untrained 0 2 2 2 0, default 1 1 0 2 0; with the earlier 3 x 64 network: trained 2.36 %,
+    # untrained 1.74 %). The learned selector loses to the default (by 0.88 points), as in
     # the reproduction (ILP (DAgger) 1.50 % against 0.92 % at 100 nodes on 100-200 vertices); the bound keeps it
     # from losing more: at most 1.5 points of mean primal gap behind SCIP's default, about one vertex
     # on one graph of slack (1/69 over 5 graphs = 0.29 points). What it cannot catch: a selector with
-    # random scores, since the untrained RankNet is one and is inside the bound (1.74 % <= 2.70 %), nor a
-    # reversed ranking: measured with the trained scores negated (the untrained net and the default
+    # random scores, since the untrained RankNet is one and is inside the bound (1.73 % <= 2.70 %), nor a
+    # reversed ranking: measured (3 x 64 network) with the trained scores negated (the untrained net and the default
     # untouched), the covers were 59 71 71 70 68, mean primal gap 1.16 %, better than the trained order;
     # the file then fails only through the strict xfail below passing (the reversed order beats the
     # untrained net). Reversing what DAgger learned helps: the defect issue 16 names is in the learning.
@@ -161,7 +162,7 @@ def test_trained_selector_is_within_tolerance_of_scip_default(measured):
 
 
 @pytest.mark.xfail(strict=True, reason="measured: on the production model (heuristics and cuts on) the DAgger-"
-                   "trained RankNet is not better than an untrained one (mean primal gap 2.36 % against 1.74 % "
+                   "trained RankNet is not better than an untrained one (mean primal gap 2.08 % against 1.73 % "
                    "here, 1.20 % for SCIP's default)")
 def test_trained_selector_beats_an_untrained_ranknet(measured):
     # What issue 16 hoped: learning improves on a RankNet of the same architecture with random weights,

@@ -1,5 +1,6 @@
 # RankNet node selection learned by DAgger (copier_run/combinatorial/nodesel.py, ranknet.py).
-hidden: [64, 64, 64]    # the original code; the paper says a 2-layer network
+hidden: [32, 32]        # experiment=sweep_ilp's choice on validation (results/tables/sweep_ilp.md): the paper's
+                        # 2-layer network; the original code's 3 x 64 was 0.0104 against 0.0093 mean primal gap
 learning_rate: 0.001
 epochs: 50
 patience: 5             # early stopping on the validation instances' oracle pairs (pair loss)
