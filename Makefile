@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc sweep-mvc table-sweep-mvc sweep-ilp table-sweep-ilp \
+.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc sweep-mvc table-sweep-mvc sweep-ilp table-sweep-ilp sweep-path table-sweep-path \
 	bench-mvc table-mvc fig-mvc smoke-path reproduce-path maps-path bench-path table-path fig-path clean
 
 install: $(STAMP)
@@ -96,6 +96,15 @@ sweep-ilp: install
 
 table-sweep-ilp: install
 	$(PY) scripts/comb_sweep.py --sweep ilp --results results/sweeps/ilp --out results/tables
+
+# The held-out sweep that chooses the path views' RankNet and DAgger settings (validation maps only;
+# rule in the config), then its table (results/tables/sweep_path.{md,csv}).
+sweep-path: install
+	$(VENV)/bin/copier-run experiment=sweep_path
+	$(MAKE) table-sweep-path
+
+table-sweep-path: install
+	$(PY) scripts/comb_sweep.py --sweep path --results results/sweeps/path --out results/tables
 
 # The learned node selector against SCIP's default (results/bench/nodesel.csv) and S2V-DQN's cover time.
 bench-mvc: install

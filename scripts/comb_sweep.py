@@ -19,6 +19,13 @@ same graphs), and writes ``sweep_ilp.md`` and ``sweep_ilp.csv`` (tidy: scale, hi
 method, primal_gap_mean, n, chosen). The rule (configs/experiment/sweep_ilp.yaml): the setting whose
 ILP (DAgger) has the smallest mean primal gap to the validation labels; ties: fewer DAgger passes,
 then fewer network weights, then the smaller beta.
+
+``--sweep path`` reads the runs of ``experiment=sweep_path`` (``<results>/hidden<w>_passes<p>/
+path_planning/<scale>/single/seed_<n>``: round 0 only, both views scored on the validation maps) and
+writes ``sweep_path.md`` and ``sweep_path.csv`` (tidy: scale, hidden, passes, method, infeasible,
+primal_gap_mean, n, chosen). The rule (configs/experiment/sweep_path.yaml), per view: the fewest
+validation maps without a feasible path, then the smallest mean primal gap over the maps every
+setting of that view solved; ties: fewer DAgger passes, then fewer network weights.
 """
 
 from __future__ import annotations
@@ -175,16 +182,95 @@ def ilp_main(results: Path, out: Path) -> int:
     return 0
 
 
+# ------------------------------------------------------------------------------------ the path sweep
+
+PATH_COLUMNS = ["scale", "hidden", "passes", "method", "infeasible", "primal_gap_mean", "n", "chosen"]
+PATH_VIEWS = [("milp", "MILP (DAgger), round 0", "milp_learner"), ("qcqp", "QCQP (DAgger), round 0", "qcqp_learner")]
+
+
+def path_name(hidden, passes: int) -> str:
+    """A setting's folder (configs/experiment/sweep_path.yaml's results_dir)."""
+    return f"hidden{'x'.join(str(h) for h in hidden)}_passes{passes}"
+
+
+def path_setting(folder: Path) -> tuple[tuple, pd.DataFrame]:
+    """(hidden, passes) of one setting's folder (both views' configs, checked against the folder's
+    name) and its validation rows (a map without a feasible path: NaN gap)."""
+    configs = sorted(folder.glob("path_planning/*/single/seed_*.yaml"))
+    if not configs:
+        fail(f"{folder}: no method=single run of experiment=sweep_path")
+    keys = set()
+    for path in configs:
+        cfg = yaml.safe_load(path.read_text(encoding="utf-8"))
+        if cfg["env"]["rounds"] != 0:
+            fail(f"{path}: env.rounds is {cfg['env']['rounds']}; the sweep scores round 0's models (env.rounds=0)")
+        keys |= {(tuple(cfg[group]["hidden"]), int(cfg[group]["passes"])) for _, _, group in PATH_VIEWS}
+    if len(keys) != 1 or path_name(*next(iter(keys))) != folder.name:
+        fail(f"{folder}: its runs have (hidden, passes) {sorted(keys)} for the two views, not the folder's name")
+    return next(iter(keys)), comb_table.load(folder, "path_planning", split="validation")
+
+
+def path_compute(frames: dict[tuple, pd.DataFrame], n_features: int) -> list[dict]:
+    rows = []
+    for method, label, _ in PATH_VIEWS:
+        mine = {k: d[(d["run"] == "single") & (d["method"] == method)] for k, d in frames.items()}
+        if len({len(g) for g in mine.values()}) != 1:
+            fail(f"the settings scored different numbers of validation maps for {label}")
+        for scale in sorted({s for g in mine.values() for s in g["scale"].unique()}):
+            at = {k: g[g["scale"] == scale] for k, g in mine.items()}
+            # the maps every setting of this view solved: the mean gap is over one set of maps
+            solved = set.intersection(*(set(g.loc[g["gap"].notna(), "instance"]) for g in at.values()))
+            block = []
+            for (hidden, passes), g in sorted(at.items()):
+                block.append({"scale": scale, "hidden": "x".join(map(str, hidden)), "passes": passes, "method": label,
+                              "infeasible": int(g["gap"].isna().sum()),
+                              "primal_gap_mean": float(g.loc[g["instance"].isin(solved), "gap"].mean()),
+                              "n": len(g), "chosen": False, "_w": n_weights(hidden, n_features)})
+            best = min(block, key=lambda r: (r["infeasible"], r["primal_gap_mean"], r["passes"], r["_w"]))
+            best["chosen"] = True
+            rows += block
+    for r in rows:
+        del r["_w"]
+    return rows
+
+
+def path_markdown(rows: list[dict]) -> str:
+    lines = ["| scale | hidden | passes | method | validation maps without a feasible path | "
+             "mean primal gap to the validation label (maps every setting solved) | n | chosen |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['scale']} | {r['hidden']} | {r['passes']} | {r['method']} | {r['infeasible']} | "
+                     f"{r['primal_gap_mean']:.4f} | {r['n']} | {'yes' if r['chosen'] else ''} |")
+    return "\n".join(lines) + "\n"
+
+
+def path_main(results: Path, out: Path) -> int:
+    from copier_run.combinatorial.nodesel import N_FEATURES
+
+    folders = sorted(f for f in results.glob("hidden*") if f.is_dir())
+    if not folders:
+        fail(f"no experiment=sweep_path runs under {results} (make sweep-path)")
+    rows = path_compute(dict(path_setting(f) for f in folders), N_FEATURES)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep_path.md").write_text(path_markdown(rows))
+    pd.DataFrame(rows, columns=PATH_COLUMNS).to_csv(out / "sweep_path.csv", index=False)
+    print(path_markdown(rows), end="")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    p.add_argument("--sweep", choices=("mvc", "ilp"), default="mvc",
-                   help="mvc: graph_learner.demo_c (experiment=sweep_mvc); ilp: the ILP view's settings (experiment=sweep_ilp)")
+    p.add_argument("--sweep", choices=("mvc", "ilp", "path"), default="mvc",
+                   help="mvc: graph_learner.demo_c (experiment=sweep_mvc); ilp: the ILP view's settings "
+                        "(experiment=sweep_ilp); path: the path views' settings (experiment=sweep_path)")
     p.add_argument("--results", type=Path, default=None, help="default: results/sweeps/<sweep>")
     p.add_argument("--out", type=Path, default=Path("results/tables"))
     a = p.parse_args(argv)
     a.results = a.results or Path("results/sweeps") / a.sweep
     if a.sweep == "ilp":
         return ilp_main(a.results, a.out)
+    if a.sweep == "path":
+        return path_main(a.results, a.out)
     folders = sorted(f for f in a.results.glob("demo_c*") if f.is_dir())
     if not folders:
         fail(f"no experiment=sweep_mvc runs under {a.results} (make sweep-mvc)")

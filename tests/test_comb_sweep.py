@@ -219,3 +219,63 @@ def test_the_ilp_sweeps_table_regenerates_and_the_readme_copies_it(tmp_path):
     for name in ("sweep_ilp.md", "sweep_ilp.csv"):
         assert (tmp_path / name).read_bytes() == (ROOT / "results" / "tables" / name).read_bytes(), name
     assert_readme_copies(("sweep_ilp.md",), "make table-sweep-ilp")
+
+
+# ------------------------------------------------------------ the path views' sweep (experiment=sweep_path)
+
+
+def _path_frame(milp: list[float], qcqp: list[float]) -> pd.DataFrame:
+    rows = [{"scale": "code_n20", "run": "single", "method": m, "instance": f"val_{i:03d}", "gap": g}
+            for m, gs in (("milp", milp), ("qcqp", qcqp)) for i, g in enumerate(gs)]
+    return pd.DataFrame(rows)
+
+
+def test_the_path_rule_counts_infeasible_maps_first_then_the_gap_on_maps_all_solved_per_view():
+    nan = float("nan")
+    # MILP: (64x64x64, 2) misses map 2 (1 infeasible); the others solve all three. Over the maps every
+    # setting solved (0, 1): (32x32, 2) 0.02, (32x32, 4) 0.01 -> (32x32, 4), though (64x64x64, 2)'s
+    # mean there, 0.0, is the smallest: a missed map counts first.
+    # QCQP: all solve every map; means 0.03, 0.02, 0.02 -> tie of (32x32, 2) and (64x64x64, 2) at
+    # 2 passes, broken by the smaller network: (32x32, 2).
+    frames = {((64, 64, 64), 2): _path_frame([0.0, 0.0, nan], [0.01, 0.03, 0.02]),
+              ((32, 32), 2): _path_frame([0.02, 0.02, 0.5], [0.02, 0.02, 0.02]),
+              ((32, 32), 4): _path_frame([0.01, 0.01, 0.5], [0.03, 0.03, 0.03])}
+    rows = comb_sweep.path_compute(frames, n_features=14)
+    chosen = {r["method"]: (r["hidden"], r["passes"]) for r in rows if r["chosen"]}
+    assert chosen == {"MILP (DAgger), round 0": ("32x32", 4), "QCQP (DAgger), round 0": ("32x32", 2)}
+    milp = {(r["hidden"], r["passes"]): r for r in rows if r["method"].startswith("MILP")}
+    assert milp[("64x64x64", 2)]["infeasible"] == 1
+    assert milp[("32x32", 2)]["primal_gap_mean"] == pytest.approx(0.02)  # map 2 left out of every mean
+
+
+def test_the_path_sweep_runs_the_figures_settings_but_the_swept_keys_at_round_0_on_validation():
+    sweep, figure = preset("sweep_path"), preset("path_figure", "env=path_planning")
+    assert dict(sweep.hydra.sweeper.params) == {"milp_learner.hidden": "[64,64,64],[32,32]",
+                                                 "milp_learner.passes": "2,4"}
+    assert sweep.hydra.mode.name == "MULTIRUN"
+    assert sweep.env.eval_split.value == "validation" and sweep.env.rounds == 0 and sweep.method.value == "single"
+    a, b = dict(sweep.env), dict(figure.env)
+    for key in ("eval_split", "rounds"):
+        a.pop(key), b.pop(key)
+    assert a == b and sweep.seed == figure.seed
+    assert dict(sweep.milp_learner) == dict(figure.milp_learner)
+    # the QCQP view takes the MILP view's swept keys, its other keys its own
+    q, f = dict(sweep.qcqp_learner), dict(figure.qcqp_learner)
+    assert (q.pop("hidden"), q.pop("passes")) == (sweep.milp_learner.hidden, sweep.milp_learner.passes)
+    f.pop("hidden"), f.pop("passes")
+    assert q == f
+
+
+def test_the_shipped_path_view_settings_are_the_committed_sweeps_choice(tmp_path):
+    folder = ROOT / "results" / "sweeps" / "path"
+    if not folder.exists():
+        pytest.skip("the sweep's records are not committed yet (make sweep-path)")
+    table = pd.read_csv(ROOT / "results" / "tables" / "sweep_path.csv")
+    for label, group in (("MILP (DAgger), round 0", "milp_learner"), ("QCQP (DAgger), round 0", "qcqp_learner")):
+        best = table[(table["method"] == label) & table["chosen"]]
+        assert len(best) == 1
+        shipped = yaml.safe_load((ROOT / "configs" / group / "ranknet.yaml").read_text())
+        assert ("x".join(map(str, shipped["hidden"])), shipped["passes"]) == (best["hidden"].iloc[0], best["passes"].iloc[0])
+    assert comb_sweep.main(["--sweep", "path", "--results", str(folder), "--out", str(tmp_path)]) == 0
+    for name in ("sweep_path.md", "sweep_path.csv"):  # the table is the rule applied to the committed records
+        assert (tmp_path / name).read_bytes() == (ROOT / "results" / "tables" / name).read_bytes(), name
