@@ -96,12 +96,21 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def write(out: Path, name: str, rows: list[dict], columns: list[str], markdown_of) -> int:
+    """``<out>/<name>.md`` and the tidy ``<name>.csv`` of a sweep's rows; the markdown also on stdout."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{name}.md").write_text(markdown_of(rows))
+    pd.DataFrame(rows, columns=columns).to_csv(out / f"{name}.csv", index=False)
+    print(markdown_of(rows), end="")
+    return 0
+
+
 # ------------------------------------------------------------------------------------- the ILP sweep
 
 
 def ilp_name(hidden, passes: int, beta: float) -> str:
     """A setting's folder (configs/experiment/sweep_ilp.yaml's results_dir)."""
-    return f"hidden{'x'.join(str(h) for h in hidden)}_passes{passes}_beta{beta}"
+    return f"{path_name(hidden, passes)}_beta{beta}"
 
 
 def n_weights(hidden, n_features: int) -> int:
@@ -174,12 +183,7 @@ def ilp_main(results: Path, out: Path) -> int:
     frames = dict(ilp_setting(f) for f in folders)
     ref = results / "reference"
     reference = comb_table.load(ref, "mvc", split="validation") if ref.is_dir() else None
-    rows = ilp_compute(frames, reference, N_FEATURES)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep_ilp.md").write_text(ilp_markdown(rows))
-    pd.DataFrame(rows, columns=ILP_COLUMNS).to_csv(out / "sweep_ilp.csv", index=False)
-    print(ilp_markdown(rows), end="")
-    return 0
+    return write(out, "sweep_ilp", ilp_compute(frames, reference, N_FEATURES), ILP_COLUMNS, ilp_markdown)
 
 
 # ------------------------------------------------------------------------------------ the path sweep
@@ -250,12 +254,8 @@ def path_main(results: Path, out: Path) -> int:
     folders = sorted(f for f in results.glob("hidden*") if f.is_dir())
     if not folders:
         fail(f"no experiment=sweep_path runs under {results} (make sweep-path)")
-    rows = path_compute(dict(path_setting(f) for f in folders), N_FEATURES)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep_path.md").write_text(path_markdown(rows))
-    pd.DataFrame(rows, columns=PATH_COLUMNS).to_csv(out / "sweep_path.csv", index=False)
-    print(path_markdown(rows), end="")
-    return 0
+    return write(out, "sweep_path", path_compute(dict(path_setting(f) for f in folders), N_FEATURES), PATH_COLUMNS,
+                 path_markdown)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -274,12 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     folders = sorted(f for f in a.results.glob("demo_c*") if f.is_dir())
     if not folders:
         fail(f"no experiment=sweep_mvc runs under {a.results} (make sweep-mvc)")
-    rows = compute(dict(setting(f) for f in folders))
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "sweep_mvc.md").write_text(markdown(rows))
-    pd.DataFrame(rows, columns=COLUMNS).to_csv(a.out / "sweep_mvc.csv", index=False)
-    print(markdown(rows), end="")
-    return 0
+    return write(a.out, "sweep_mvc", compute(dict(setting(f) for f in folders)), COLUMNS, markdown)
 
 
 if __name__ == "__main__":

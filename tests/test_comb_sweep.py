@@ -279,3 +279,25 @@ def test_the_shipped_path_view_settings_are_the_committed_sweeps_choice(tmp_path
     assert comb_sweep.main(["--sweep", "path", "--results", str(folder), "--out", str(tmp_path)]) == 0
     for name in ("sweep_path.md", "sweep_path.csv"):  # the table is the rule applied to the committed records
         assert (tmp_path / name).read_bytes() == (ROOT / "results" / "tables" / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("method", ["scip", "oracle"])
+def test_the_ilp_sweeps_committed_reference_rows_are_what_the_code_solves(method):
+    # The reference rows beside the sweep (SCIP's default, the oracle) re-solved from the committed
+    # validation graphs and labels: the first two validation graphs, objective and nodes.
+    from omegaconf import OmegaConf
+
+    from copier_run.combinatorial.mvc_run import MVC, make_mvc_plan
+    from copier_run.config import RunConfig
+
+    stem = ROOT / "results" / "sweeps" / "ilp" / "reference" / "mvc" / "100-200" / method / "seed_0"
+    if not stem.with_suffix(".csv").exists():
+        pytest.skip("the sweep's records are not committed yet (make sweep-ilp)")
+    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg.env.data_dir = str(ROOT / "results" / "mvc")  # the committed graphs and labels
+    plan = make_mvc_plan(cfg)
+    rows = pd.read_csv(stem.with_suffix(".csv"))
+    rows = rows[rows["split"] == "validation"].set_index("graph")
+    for g in MVC.instances(plan)["validation"][:2]:
+        r = MVC.baseline(plan, g)
+        assert (r.objective, r.nodes) == (rows.loc[g.name, "objective"], rows.loc[g.name, "nodes"]), g.name
