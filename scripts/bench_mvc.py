@@ -9,6 +9,11 @@
    episodes per second of batched epsilon-greedy play and of random warm-up play, and one greedy
    cover's seconds at 100, 200 and 500 vertices (an untrained network: the cost of acting does not
    depend on the weights).
+3. ``results/bench/s2v_large.csv`` (graph, vertices, edges, p, method, cover, seconds, gap): a trained
+   100-200 graph view (``--graph-model``, the view's saved learner) on ER graphs of 1000 and 2000
+   vertices with the training scale's mean degree (p = 0.15 x 149 / (n - 1)) and on one of 1000 vertices
+   at p = 0.15, against greedy max-degree and a time-limited SCIP (``--scip-seconds`` CPU s; gap = SCIP's
+   proved gap). Every cover is checked.
 """
 
 from __future__ import annotations
@@ -23,7 +28,11 @@ from pathlib import Path
 import networkx as nx
 import torch as th
 
-from copier_run.combinatorial import mvc, nodesel, s2v
+from copier_run.combinatorial import mvc, mvc_run, nodesel, s2v
+
+# the committed reproduction's graph view after round 0 (the only round whose models are committed)
+GRAPH_MODEL = Path("results/mvc/100-200/copier/seed_0.models/round_0/graph.pt")
+TRAIN_MEAN_DEGREE = mvc.EDGE_PROB * (150 - 1)  # 100-200 vertices, uniform: mean order 150
 
 
 def graph(n: int, seed: int) -> nx.Graph:
@@ -36,11 +45,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train", type=int, default=4, help="DAgger training graphs")
     p.add_argument("--budget", type=int, default=100, help="node budget per solve")
     p.add_argument("--updates", type=int, default=100, help="S2V-DQN gradient updates timed")
-    p.add_argument("--s2v-only", action="store_true", help="only the S2V-DQN part")
+    p.add_argument("--s2v-only", action="store_true", help="only the S2V-DQN parts (2 and 3)")
+    p.add_argument("--large-only", action="store_true", help="only part 3, the large graphs")
+    p.add_argument("--graph-model", type=Path, default=GRAPH_MODEL, help="a saved graph view (part 3)")
+    p.add_argument("--scip-seconds", type=float, default=60.0, help="SCIP's CPU-second limit (part 3)")
     p.add_argument("--out", type=Path, default=Path("results/bench"))
     a = p.parse_args(argv)
     th.set_num_threads(1)
     a.out.mkdir(parents=True, exist_ok=True)
+    if a.large_only:
+        return large_graphs(a)
     if not a.s2v_only:  # the node selector part
         rows = []
         train = [graph(100 + 25 * i, 10_000 + i) for i in range(a.train)]
@@ -98,10 +112,40 @@ def main(argv: list[str] | None = None) -> int:
         order = learner.greedy_cover(G)
         mvc.check_cover(G, set(order))
         row(f"one greedy cover, {n} vertices / {G.number_of_edges()} edges", time.perf_counter() - tick, "s")
-    with open(a.out / "s2v.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(srows[0]))
+    write(a.out / "s2v.csv", srows)
+    return large_graphs(a)
+
+
+def write(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
-        w.writerows(srows)
+        w.writerows(rows)
+
+
+def large_graphs(a) -> int:
+    """Part 3: the trained graph view on graphs 5 to 20 times its training size."""
+    learner = th.load(a.graph_model, weights_only=False)["learner"]  # GraphView.save's file
+    rows = []
+    for n, p in ((1000, TRAIN_MEAN_DEGREE / 999), (2000, TRAIN_MEAN_DEGREE / 1999), (1000, mvc.EDGE_PROB)):
+        G = nx.erdos_renyi_graph(n, p, seed=n)
+        name = f"er_{n}_p{p:.4f}"
+
+        def row(method, cover, seconds, gap=float("nan")):
+            size = len(mvc.check_cover(G, cover))
+            rows.append({"graph": name, "vertices": n, "edges": G.number_of_edges(), "p": round(p, 6),
+                         "method": method, "cover": size, "seconds": round(seconds, 4), "gap": gap})
+            print(f"{name}: {method} {size} vertices in {seconds:.2f} s")
+
+        tick = time.perf_counter()
+        order = learner.greedy_cover(G)
+        row("graph view (S2V-DQN)", order, time.perf_counter() - tick)
+        tick = time.perf_counter()
+        greedy = mvc_run.greedy_max_degree(G)
+        row("greedy max-degree", greedy, time.perf_counter() - tick)
+        sol = mvc.solve_scip(G, time_limit=a.scip_seconds)
+        row(f"SCIP ({a.scip_seconds:g} CPU s)", sol.cover, sol.seconds, round(sol.gap, 6))
+    write(a.out / "s2v_large.csv", rows)
     return 0
 
 
