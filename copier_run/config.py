@@ -106,7 +106,7 @@ class MvcEnvConfig:
     family: Family = Family.mvc
     scale: str = "100-200"  # vertices per graph: 100-200, 200-300, 300-400 or 400-500
     edge_p: float = 0.15
-    node_budget: int = 100  # branch-and-bound nodes per ILP solve (original code: 100 .. 400)
+    node_budget: int = 100  # branch-and-bound nodes per ILP solve; env/mvc.yaml: the scale's MVC_NODE_BUDGETS
     instance_seed: int = 0  # the graphs do not change with the run's seed
     sizes: MvcSplitSizes = field(default_factory=MvcSplitSizes)
     rounds: int = 4  # co-training rounds; round r adds unlabelled batch r
@@ -358,6 +358,18 @@ FAMILY_KEYS = {
 }
 
 
+#: the original code's node budget per MVC scale (cotrain-withRL.sh: 100, 200, 300, 400 nodes), and
+#: experiment=mvc_smoke's small scale
+MVC_NODE_BUDGETS = {"20-40": 20, "100-200": 100, "200-300": 200, "300-400": 300, "400-500": 400}
+
+
+def mvc_node_budget(scale: str) -> int:
+    """``${mvc_node_budget:${.scale}}`` in configs/env/mvc.yaml: a scale run alone gets its own budget."""
+    if scale not in MVC_NODE_BUDGETS:
+        raise ValueError(f"env.scale={scale!r}: choose one of {', '.join(MVC_NODE_BUDGETS)}")
+    return MVC_NODE_BUDGETS[scale]
+
+
 def family_of(cfg: Any) -> str:
     """The experiment family of a composed (or reloaded) config; control runs before families existed."""
     fam = cfg.env.get("family", Family.control) if hasattr(cfg.env, "get") else Family.control
@@ -375,3 +387,5 @@ def register() -> None:
     # ${join:${ilp_learner.hidden}} -> "64x64x64": a list in a folder name (experiment=sweep_ilp's results_dir)
     if not OmegaConf.has_resolver("join"):
         OmegaConf.register_new_resolver("join", lambda xs: "x".join(str(x) for x in xs))
+    if not OmegaConf.has_resolver("mvc_node_budget"):
+        OmegaConf.register_new_resolver("mvc_node_budget", mvc_node_budget)

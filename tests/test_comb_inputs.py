@@ -115,6 +115,29 @@ def test_the_edge_probability_the_generator_ignores_is_refused(tmp_path, capsys,
     assert_wrote_nothing(r)
 
 
+@pytest.mark.parametrize("scale, budget", [("100-200", 100), ("200-300", 200), ("300-400", 300), ("400-500", 400)])
+def test_a_scale_run_alone_gets_the_original_codes_node_budget(scale, budget):
+    """The original code (cotrain-withRL.sh) gives the four scales 100, 200, 300 and 400 nodes; an explicit
+    env.node_budget still wins."""
+    from hydra import compose, initialize_config_dir
+
+    from copier_run.cli import CONFIGS
+
+    with initialize_config_dir(CONFIGS, version_base="1.3"):
+        for extra in ([], ["experiment=mvc_figure5"]):
+            cfg = compose("config", overrides=["env=mvc", f"env.scale={scale}", *extra])
+            assert cfg.env.node_budget == budget
+        cfg = compose("config", overrides=["env=mvc", f"env.scale={scale}", "env.node_budget=7"])
+        assert cfg.env.node_budget == 7
+
+
+def test_a_scale_without_a_budget_is_one_line(tmp_path, capsys, monkeypatch):
+    r = run_entry(tmp_path / "cwd", ["env=mvc", "env.scale=50-60", f"env.data_dir={tmp_path / 'data'}"],
+                  capsys, monkeypatch)
+    assert_one_line(r, 2, "env.scale='50-60'", "100-200")
+    assert_wrote_nothing(r)
+
+
 @pytest.fixture(scope="module")
 def processes(tmp_path_factory) -> dict[str, Result]:
     """Two real processes at once: a tiny MVC run (1 + 1 graphs, the 2-approximation), and a run on a

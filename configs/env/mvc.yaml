@@ -7,7 +7,7 @@ defaults:
   - _self_
 
 scale: 100-200
-node_budget: 100        # the original code: 100, 200, 300, 400 nodes for the four scales
+node_budget: ${mvc_node_budget:${.scale}}  # the original code's: 100, 200, 300, 400 nodes for the four scales
 rounds: 4
 label_time_limit: 60    # SCIP seconds per labelled graph (the paper: Gurobi for an hour)
 best_time_limit: 120    # SCIP seconds per test graph: the best-known objective of the primal gap

@@ -16,7 +16,6 @@ defaults:
 
 env:
   scale: 100-200
-  node_budget: 100
   rounds: 4
   label_time_limit: 10
   best_time_limit: 20
