@@ -239,6 +239,20 @@ def oracle_note(rows: list[dict], family: str, scale: str, seeds: str) -> str | 
             f"{r['verdict']}): node selection alone cannot win the paper's comparison with the solver here.")
 
 
+def seed_changes(rows: list[dict], scale: str) -> list[str]:
+    """One line per claim whose verdict is not the same on every seed (two or more seeds), with each seed's
+    verdict and the pooled one; empty with one seed."""
+    out = []
+    for claim in dict.fromkeys(r["claim"] for r in rows if r["scale"] == scale):
+        mine = [r for r in rows if r["scale"] == scale and r["claim"] == claim]
+        per_seed = [r for r in mine if r["seeds"] not in ("-",) and not r["seeds"].startswith("pooled")]
+        pooled = [r for r in mine if r["seeds"].startswith("pooled")]
+        if len(per_seed) > 1 and len({r["verdict"] for r in per_seed}) > 1:
+            each = ", ".join(f"seed {r['seeds']} {r['verdict']}" for r in per_seed)
+            out.append(f"- {claim}: {each}; pooled {pooled[0]['verdict'] if pooled else NO_DATA}")
+    return out
+
+
 def markdown(rows: list[dict], family: str) -> str:
     title = {"mvc": "minimum vertex cover (Figure 5)", "path_planning": "risk-aware path planning (Section 6.3)"}[family]
     lines = [f"# The paper's claims on {title}, judged", "",
@@ -267,6 +281,10 @@ def markdown(rows: list[dict], family: str) -> str:
                              f"{r['p_value']:.3g} | {r['verdict']} | {_gap(r)} | {_nodes(r['x_nodes'])} / {_nodes(r['y_nodes'])} |")
             note = oracle_note(rows, family, scale, seeds)
             lines += ["", note, ""] if note else [""]
+        if len(blocks) > 1:
+            changes = seed_changes(rows, scale)
+            lines += [f"## {scale}: verdicts that change with the training seed", "",
+                      *(changes or ["None: every claim has the same verdict on every seed."]), ""]
     return "\n".join(lines).rstrip("\n") + "\n"
 
 

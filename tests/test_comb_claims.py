@@ -97,6 +97,26 @@ def test_seeds_are_blocks_and_pooled_by_instance_with_a_seedless_anchor():
     assert pooled["mean_rel_gap"] == pytest.approx(sum(g) / 3)
 
 
+def test_a_verdict_that_changes_with_the_seed_is_listed_with_each_seeds_verdict():
+    # 11 graphs; seed 0: Final lower on all 11 (p = 2 / 2^11: holds); seed 1: lower on 6, higher on 5
+    # (not shown); pooled per graph: 6 graphs won on both seeds, 5 split (ties) -> 6 / 5 / 0, p = 2 / 2^6: holds
+    rows = [("scip", "scip", 0, f"g{i}", 100.0) for i in range(11)]
+    rows += [("copier", "final", 0, f"g{i}", 99.0) for i in range(11)]
+    rows += [("copier", "final", 1, f"g{i}", 99.0 if i < 6 else 101.0) for i in range(11)]
+    rows += [("scip", "scip", 1, f"g{i}", 100.0) for i in range(11)]
+    same = cc.Claim("same", ("copier", "final"), ("copier", "final"))  # ties everywhere: not shown on both
+    out = cc.compute(frame(rows), "mvc", [FINAL_VS_SCIP, same])
+    by = {(r["claim"], r["seeds"]): r["verdict"] for r in out}
+    assert by[(FINAL_VS_SCIP.text, "0")] == "holds" and by[(FINAL_VS_SCIP.text, "1")] == "not shown"
+    assert by[(FINAL_VS_SCIP.text, "pooled 0 1")] == "holds"
+    assert cc.seed_changes(out, "s") == [f"- {FINAL_VS_SCIP.text}: seed 0 holds, seed 1 not shown; pooled holds"]
+    md = cc.markdown(out, "mvc")
+    assert "## s: verdicts that change with the training seed" in md
+    assert f"- {FINAL_VS_SCIP.text}: seed 0 holds, seed 1 not shown; pooled holds" in md and "- same:" not in md
+    # one seed: no such section
+    assert "change with the training seed" not in cc.markdown(cc.compute(frame(rows[:22]), "mvc", [FINAL_VS_SCIP]), "mvc")
+
+
 def test_the_oracle_note_says_node_selection_alone_cannot_win_when_the_oracle_does_not_beat_scip():
     d = frame([("oracle", "oracle", 0, f"g{i}", 10.0) for i in range(3)]
               + [("scip", "scip", 0, f"g{i}", 10.0) for i in range(3)])
