@@ -3,6 +3,10 @@
 1. ``results/bench/nodesel.csv`` (selector, instance, nodes, seconds): SCIP's default node selection
    and the RankNet selector (policy mode, trained by DAgger on separate graphs) on the same
    100-200-vertex ER(0.15) vertex-cover ILPs at the same node budget; their nodes per second.
+   ``results/bench/scip_profile.csv`` (instance, part, seconds): where SCIP's default solve spends those
+   seconds, from SCIP's own statistics: the branching rule (reliability pseudo-costs, its strong
+   branching LPs included), the strong-branching LPs alone, the separators, the primal heuristics, the
+   node LPs (primal and dual simplex), and the total.
 2. ``results/bench/s2v.csv`` (measure, value, unit): S2V-DQN's training throughput at 100-200
    vertices with the shipped graph_learner settings (configs/graph_learner/s2v.yaml): gradient
    updates per second (each a batch of agent and demonstration transitions and its n-step targets),
@@ -21,6 +25,7 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
+import tempfile
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -37,6 +42,35 @@ TRAIN_MEAN_DEGREE = mvc.EDGE_PROB * (150 - 1)  # 100-200 vertices, uniform: mean
 
 def graph(n: int, seed: int) -> nx.Graph:
     return nx.erdos_renyi_graph(n, mvc.EDGE_PROB, seed=seed)
+
+
+def scip_time_shares(stats: str) -> dict[str, float]:
+    """Seconds per part of a solve, read from the text of SCIP's ``writeStatistics``: sections begin
+    at the left margin ("Separators         :   ExecTime ..."), their rows are indented ("  gomory  :  0.78 ...");
+    a row's first number is its time (ExecTime or Time)."""
+    section, table = None, {}
+    for line in stats.splitlines():
+        name, _, rest = line.partition(":")
+        if not line.startswith(" "):
+            section = name.strip()
+            if section == "Total Time":
+                table[("Total Time", "")] = float(rest.split()[0])
+            continue
+        first = rest.split()[0] if rest.split() else ""
+        try:
+            table[(section, name.strip())] = float(first)
+        except ValueError:  # "-" or a sub-row such as "(at root node)"
+            pass
+
+    def total(section):
+        return sum(v for (s, r), v in table.items() if s == section and r != "cut pool")
+
+    return {"total": table[("Total Time", "")],
+            "branching rule": table.get(("Branching Rules", "relpscost"), 0.0),
+            "strong branching LPs": table.get(("LP", "strong branching"), 0.0),
+            "separators": total("Separators"),
+            "primal heuristics": total("Primal Heuristics"),
+            "node LPs": table.get(("LP", "primal LP"), 0.0) + table.get(("LP", "dual LP"), 0.0)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.large_only:
         return large_graphs(a)
     if not a.s2v_only:  # the node selector part
-        rows = []
+        rows, profile = [], []
         train = [graph(100 + 25 * i, 10_000 + i) for i in range(a.train)]
         targets = [mvc.cover_to_assignment(G, mvc.solve_scip(G, node_limit=2000).cover) for G in train]
         net = nodesel.dagger([lambda G=G: mvc.build_ilp(G)[0] for G in train], targets, a.budget, passes=2).ranknet
@@ -64,14 +98,22 @@ def main(argv: list[str] | None = None) -> int:
             G = graph(100 + (i * 100) // max(a.graphs - 1, 1), i)
             for name in ("scip_default", "ranknet"):
                 sel = nodesel.RankedNodesel("policy", ranknet=net) if name == "ranknet" else None
-                res = nodesel.solve_with_selector(mvc.build_ilp(G)[0], sel, a.budget, 0)
+                model = mvc.build_ilp(G)[0]
+                res = nodesel.solve_with_selector(model, sel, a.budget, 0)
+                if sel is None:
+                    with tempfile.TemporaryDirectory() as tmp:
+                        model.writeStatistics(f"{tmp}/stats.txt")
+                        shares = scip_time_shares(Path(f"{tmp}/stats.txt").read_text())
+                    profile += [{"instance": f"er_{G.number_of_nodes()}_{i}", "part": k, "seconds": v}
+                                for k, v in shares.items()]
                 mvc.check_cover(G, mvc.assignment_to_cover(res.assignment))
                 rows.append({"selector": name, "instance": f"er_{G.number_of_nodes()}_{i}", "nodes": res.nodes,
                              "seconds": round(res.seconds, 4), "objective": res.objective})
-        with open(a.out / "nodesel.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
+        write(a.out / "nodesel.csv", rows)
+        write(a.out / "scip_profile.csv", profile)
+        tot = {k: sum(r["seconds"] for r in profile if r["part"] == k) for k in dict.fromkeys(r["part"] for r in profile)}
+        print("SCIP default, share of its solve time: " + ", ".join(
+            f"{k} {v / tot['total']:.0%}" for k, v in tot.items() if k != "total"))
         rate = {s: sum(r["nodes"] for r in rows if r["selector"] == s) / sum(r["seconds"] for r in rows if r["selector"] == s)
                 for s in ("scip_default", "ranknet")}
         print(f"nodes/s: scip_default {rate['scip_default']:.1f}, ranknet {rate['ranknet']:.1f} "
