@@ -184,8 +184,19 @@ def entry() -> None:
             signal.signal(s, h)
 
 
+def version() -> str:
+    """``copier-run --version``: the installed distribution's version (pyproject.toml's)."""
+    from importlib.metadata import version as dist_version
+
+    return f"copier-run {dist_version('copier-run')}"
+
+
 def _entry() -> None:
     from copier_run import precheck
+
+    if sys.argv[1:] in (["--version"], ["-V"]):  # before Hydra, which would read it as an override
+        print(version())
+        return
 
     sys.argv[1:] = precheck.free_kwargs(sys.argv[1:])  # env.kwargs.g=9.81 as Hydra's ++env.kwargs.g=9.81
     try:

@@ -777,3 +777,13 @@ def test_joblib_multirun(tmp_path):
     assert [m["status"] for m in metas] == ["complete", "complete"]
     a, b = (read_rows(run_base(r.res, "acrobot", "copier", s).with_suffix(".csv")) for s in (0, 1))
     assert without_wall(a) != without_wall(b)
+
+
+def test_version_is_the_projects_and_runs_nothing(tmp_path):
+    import tomllib
+
+    expected = tomllib.loads((Path(__file__).resolve().parent.parent / "pyproject.toml").read_text())["project"]["version"]
+    for flag in ("--version", "-V"):
+        p = subprocess.run([*cli(), flag], cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT, env=child_env())
+        assert (p.returncode, p.stdout, p.stderr) == (0, f"copier-run {expected}\n", "")
+    assert list(tmp_path.iterdir()) == []  # no outputs/ or multirun/ folder: Hydra never started
