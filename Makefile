@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc reproduce-mvc sweep-mvc table-sweep-mvc sweep-ilp table-sweep-ilp sweep-path table-sweep-path \
+.PHONY: install install-ray run test bench table-control fig-control reproduce-control sweep-control table-sweep smoke-mvc labels-mvc reproduce-mvc sweep-mvc table-sweep-mvc sweep-ilp table-sweep-ilp sweep-path table-sweep-path \
 	bench-mvc table-mvc fig-mvc smoke-path reproduce-path maps-path bench-path table-path fig-path clean
 
 install: $(STAMP)
@@ -72,8 +72,17 @@ smoke-mvc: install
 
 # Figure 5 at the 100-200 scale (configs/experiment/mvc_figure5.yaml); gurobi joins when installed.
 MVC_ALL := $(MVC_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo ,gurobi)
-reproduce-mvc: install
-	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 method=$(MVC_ALL)
+# Figure 5 at the paper's four scales. Each scale's labels come first (method=labels: the expensive,
+# reusable part, committed on their own); then every method at every scale, two jobs at a time.
+# One scale alone: make reproduce-mvc MVC_SCALES=300-400
+MVC_SCALES := 100-200,200-300,300-400,400-500
+labels-mvc: install
+	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=$(MVC_SCALES) method=labels env.label_jobs=2 \
+	    hydra.launcher.n_jobs=1
+	$(PY) scripts/mvc_labels.py --results results --out results/tables
+
+reproduce-mvc: labels-mvc
+	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=$(MVC_SCALES) method=$(MVC_ALL)
 	$(MAKE) table-mvc fig-mvc
 
 # The held-out sweep that chose graph_learner.demo_c (validation graphs only; rule in the config),
@@ -112,11 +121,12 @@ bench-mvc: install
 
 # Figure 5's table and the claims table (results/tables/mvc.{md,csv}, mvc_claims.{md,csv}).
 table-mvc: install
-	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables
-	$(PY) scripts/comb_claims.py --family mvc --results results --out results/tables
+	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables --whole-scales
+	$(PY) scripts/comb_claims.py --family mvc --results results --out results/tables --whole-scales
+	$(PY) scripts/mvc_labels.py --results results --out results/tables
 
 fig-mvc: install
-	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables --figure results/figures/mvc.png
+	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables --figure results/figures/mvc.png --whole-scales
 
 # Risk-aware path planning (Section 6.3). The smoke run takes a few minutes on 2 cores.
 PATH_METHODS := copier,single,retrospective,scip,scip_qcqp,scip_sum
@@ -139,11 +149,11 @@ bench-path: install
 	$(PY) scripts/bench_path.py --out results/bench
 
 table-path: install
-	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables
-	$(PY) scripts/comb_claims.py --family path_planning --results results --out results/tables
+	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables --whole-scales
+	$(PY) scripts/comb_claims.py --family path_planning --results results --out results/tables --whole-scales
 
 fig-path: install
-	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables --figure results/figures/path.png
+	$(PY) scripts/comb_table.py --family path_planning --results results --out results/tables --figure results/figures/path.png --whole-scales
 
 clean:
 	rm -rf $(VENV) *.egg-info

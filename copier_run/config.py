@@ -32,6 +32,7 @@ class Method(str, Enum):
     oracle = "oracle"  # env=mvc: SCIP with the oracle node selector (the label its target) at the same node budget
     greedy = "greedy"  # env=mvc: greedy max-degree (the simplest method that does the graph view's job)
     greedy_pruned = "greedy_pruned"  # env=mvc: greedy max-degree, then its redundant vertices removed
+    labels = "labels"  # combinatorial: the instance set and every split's labels only (the reusable part)
 
 
 class ExchangeMode(str, Enum):

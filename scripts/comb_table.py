@@ -112,6 +112,24 @@ def load(results: Path, family: str = "mvc", split: str = "test") -> pd.DataFram
     return pd.concat(frames, ignore_index=True)
 
 
+#: runs a scale may lack and still be tabled (the solver's licence is an optional extra)
+OPTIONAL_RUNS = {"gurobi"}
+
+
+def whole_scales(d: pd.DataFrame, family: str = "mvc") -> list[str]:
+    """The scales that every reported run has reached (nothing is extrapolated: a scale whose runs
+    are not all there yet is left out, with a line saying which are missing)."""
+    wanted = {run for (run, _), _ in LABELS[family]} - OPTIONAL_RUNS
+    out = []
+    for scale in sorted(d["scale"].unique()):
+        missing = sorted(wanted - set(d.loc[d["scale"] == scale, "run"]))
+        if missing:
+            print(f"comb_table: scale {scale} left out: no complete run of {', '.join(missing)} yet", file=sys.stderr)
+        else:
+            out.append(scale)
+    return out
+
+
 def compute(d: pd.DataFrame, family: str = "mvc") -> list[dict]:
     ref = d[(d["run"] == "copier") & (d["method"] == "final")].set_index(["scale", "seed", "instance"])["objective"]
     out = []
@@ -169,8 +187,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", type=Path, default=Path("results"))
     p.add_argument("--out", type=Path, default=Path("results/tables"))
     p.add_argument("--figure", type=Path, default=None, help="also write the bar chart (a .png path)")
+    p.add_argument("--whole-scales", action="store_true",
+                   help="the reported figure: table a scale only when every method's run there is complete")
     a = p.parse_args(argv)
-    table = compute(load(a.results, a.family), a.family)
+    d = load(a.results, a.family)
+    table = compute(d[d["scale"].isin(whole_scales(d, a.family))] if a.whole_scales else d, a.family)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / f"{OUTNAME[a.family]}.md").write_text(markdown(table))
     pd.DataFrame(table, columns=COLUMNS).to_csv(a.out / f"{OUTNAME[a.family]}.csv", index=False)

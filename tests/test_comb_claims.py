@@ -185,3 +185,13 @@ def test_a_damaged_run_writes_no_claims(results, tmp_path):
         cc.main(["--family", "mvc", "--results", str(res), "--out", str(tmp_path / "tables")])
     assert e.value.code == 1
     assert not (tmp_path / "tables").exists()
+
+
+def test_whole_scales_leaves_out_a_scale_that_some_method_has_not_reached(capsys):
+    # 200-300: every reported run but gurobi (an optional licence); 300-400: copier and scip only
+    every = ["copier", "single", "retrospective", "scip", "approx", "oracle", "greedy", "greedy_pruned"]
+    rows = [{"scale": "200-300", "run": r} for r in every] + [{"scale": "300-400", "run": r} for r in ("copier", "scip")]
+    assert cc.comb_table.whole_scales(pd.DataFrame(rows), "mvc") == ["200-300"]
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["comb_table: scale 300-400 left out: no complete run of approx, greedy, greedy_pruned, oracle, "
+                   "retrospective, single yet"]

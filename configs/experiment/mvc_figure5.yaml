@@ -1,15 +1,19 @@
 # @package _global_
-# Figure 5 at the 100-200 scale: the paper's split sizes (15 labelled, 60 unlabelled in 4 rounds of
-# 15, 30 validation, 45 test) and the original code's node budget for this scale (100 nodes).
-#   copier-run -m env=mvc experiment=mvc_figure5 method=copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
-# (`make reproduce-mvc` adds gurobi when gurobipy is installed.)
+# Figure 5: the paper's split sizes (15 labelled, 60 unlabelled in 4 rounds of 15, 30 validation, 45
+# test) at one scale, 100-200 unless env.scale says another; the node budget follows the scale (the
+# original code's 100/200/300/400 nodes: configs/env/mvc.yaml) and every learner setting is the one
+# chosen on 100-200's validation graphs (the paper tuned on the smallest scale only).
+#   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=labels     # labels first
+#   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
+# (`make reproduce-mvc` runs all four scales, labels first, and adds gurobi when gurobipy is installed.)
 # Departures from the defaults, for time (the wall times measured: README, "The committed reproduction"):
-# - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120);
+# - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120),
+#   at every scale (their proved gaps: results/tables/mvc_labels.md);
 # - S2V-DQN: 300 DQN updates per round (default 2000), epsilon annealed over the run's 1200 updates
 #   (default 10000); with model selection every 50 updates on the 30 validation graphs (s2v.yaml).
 #   Measured (method=single's training, one core): round 0 (800 cloning steps) 80-140 s, a DQN round
 #   70-100 s; validation 1.0138 after round 0, 1.0119 after round 1 (the re-run with demo_c 1).
-# The graphs and their labels live beside the records (results/mvc/100-200/instances_0) and are
+# The graphs and their labels live beside the records (results/mvc/<scale>/instances_0) and are
 # committed with them, so the committed run can be re-checked without relabelling.
 defaults:
   - override /hydra/launcher: joblib

@@ -232,6 +232,8 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
     resolved = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
     resolved.pop("lam", None)  # the control families' weight (refused here): no part of this run's record
     comparable = {k: v for k, v in resolved.items() if k not in RUNTIME_KEYS}
+    if plan.problem.methods[cfg.method.value][1] == "labels":
+        return label_all(plan)
     lock = RunLock(stem.with_suffix(".lock"))
     holder = lock.held_elsewhere()
     if holder:
@@ -266,6 +268,33 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
         return train(plan, csv_path, cfg_path, meta_path, resolved)
     finally:
         lock.release()
+
+
+LABELLED_SPLITS = ("labelled", "validation", "test")
+
+
+def label_all(plan: CombPlan) -> str:
+    """``method=labels``: the instance set and the labels of every split that has them (labelled and
+    validation at ``env.label_time_limit``, test at ``env.best_time_limit``), nothing else. The labels
+    are the expensive, reusable part of a scale: made once, committed, then every method's run reads
+    them. No run record is written: the label files beside the instances are the record (each one is
+    re-checked against its instance whenever it is read). A signal stops it between labels; the same
+    command resumes with the labels already written."""
+    problem, cfg = plan.problem, plan.cfg
+    say = (lambda *a: None) if cfg.quiet else (lambda *a: print("copier-run:", *a, flush=True))
+    tick = time.perf_counter()
+    with Signals():
+        try:
+            with shared_data(plan.data):
+                sets = problem.instances(plan)
+                made = {s: problem.labels(plan, s, sets[s]) for s in LABELLED_SPLITS if sets[s]}
+        except (Interrupted, KeyboardInterrupt) as caught:  # KeyboardInterrupt: from a labelling worker
+            exc = caught if isinstance(caught, Interrupted) else Interrupted(signal.SIGINT)
+            exc.where, exc.then = "while the instances are labelled", "resume (the labels already written are kept)"
+            raise exc from None
+    counts = ", ".join(f"{s} {len(made[s])} of {len(sets[s])}" for s in made)
+    say(f"labels ready in {plan.data} ({counts}; {time.perf_counter() - tick:.0f} s)")
+    return "done"
 
 
 def _status(meta_path: Path) -> str | None:

@@ -38,6 +38,7 @@ METHODS = {
     "oracle": ((), "none"),
     "greedy": ((), "none"),
     "greedy_pruned": ((), "none"),
+    "labels": ((), "labels"),  # the graphs and their labels only (experiment.label_all)
 }
 
 

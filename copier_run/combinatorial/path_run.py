@@ -39,6 +39,7 @@ METHODS = {
     "scip_qcqp": ((), "none"),  # the solver on the QCQP at the QCQP's budget
     "scip_sum": ((), "none"),  # the solver on the MILP at both budgets added (CoPiEr Final's nodes)
     "gurobi": ((), "none"),
+    "labels": ((), "labels"),  # the maps and their labels only (experiment.label_all)
 }
 
 

@@ -1,0 +1,79 @@
+"""How good the MVC labels are: per scale and split, SCIP's proved gaps at the label time limit.
+
+A label is SCIP's best cover within its CPU-second limit (``env.label_time_limit`` for the labelled
+and validation graphs, ``env.best_time_limit`` for the test graphs' best-known objective). It is
+"optimal" only where SCIP proved it (status ``optimal``); elsewhere it is best known, and SCIP's
+final gap, |primal - dual| / min(|primal|, |dual|), bounds how far from optimal it can be.
+
+Every label is read through ``mvc.read_label`` (its cover re-checked against the graph beside it);
+a label that fails is one line and exit 1, and nothing is written.
+
+    python scripts/mvc_labels.py --results results --out results/tables   # part of `make table-mvc`
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+COLUMNS = ["scale", "split", "time_limit", "labels", "proved_optimal", "gap_mean", "gap_max", "seconds_mean"]
+SPLITS = ("labelled", "validation", "test")
+
+
+def collect(results: Path) -> list[dict]:
+    """One row per (scale, split, time limit) of every instance set under ``results/mvc``."""
+    from copier_run.combinatorial import mvc
+    from copier_run.errors import RunError
+
+    rows = []
+    for data in sorted((results / "mvc").glob("*/instances_*")):
+        for split in SPLITS:
+            labels = []
+            for path in sorted((data / split).glob("*.label.json")):
+                try:
+                    labels.append(mvc.read_label(path))
+                except (RunError, ValueError, OSError) as exc:
+                    why = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
+                    raise SystemExit(f"mvc_labels: error: {why}") from None
+            for limit in sorted({float(lab["time_limit"]) for lab in labels}):
+                at = [lab for lab in labels if float(lab["time_limit"]) == limit]
+                # a label SCIP proved optimal has gap 0; an unknown gap (no dual bound) counts as unbounded
+                gaps = [0.0 if lab["status"] == "optimal" else (math.inf if lab.get("gap") is None else float(lab["gap"]))
+                        for lab in at]
+                rows.append({"scale": data.parent.name, "split": split, "time_limit": limit, "labels": len(at),
+                             "proved_optimal": sum(lab["status"] == "optimal" for lab in at),
+                             "gap_mean": sum(gaps) / len(gaps), "gap_max": max(gaps),
+                             "seconds_mean": sum(float(lab["seconds"]) for lab in at) / len(at)})
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| scale | split | SCIP time limit (CPU s) | labels | proved optimal | proved gap, mean | proved gap, max | seconds per label |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['scale']} | {r['split']} | {r['time_limit']:g} | {r['labels']} | {r['proved_optimal']} | "
+                     f"{r['gap_mean']:.4f} | {r['gap_max']:.4f} | {r['seconds_mean']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="mvc_labels", description=__doc__.splitlines()[0])
+    p.add_argument("--results", type=Path, default=Path("results"))
+    p.add_argument("--out", type=Path, default=Path("results/tables"))
+    a = p.parse_args(argv)
+    rows = collect(a.results)
+    if not rows:
+        raise SystemExit(f"mvc_labels: error: no labels under {a.results / 'mvc'}")
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "mvc_labels.md").write_text(markdown(rows))
+    pd.DataFrame(rows, columns=COLUMNS).to_csv(a.out / "mvc_labels.csv", index=False)
+    print(markdown(rows), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""The MVC labels table (scripts/mvc_labels.py) and method=labels: what it counts, by hand."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from test_cli import ok, run_cli
+from test_mvc_run import TINY_MVC
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "scripts" / "mvc_labels.py"
+
+
+def _label(folder: Path, name: str, edges: list[tuple[int, int]], cover: list[int], status: str, gap, seconds: float,
+           limit: float) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{name}.edgelist").write_text("".join(f"{u} {v}\n" for u, v in edges))
+    (folder / f"{name}.label.json").write_text(json.dumps(
+        {"graph": name, "cover": cover, "objective": len(cover), "gap": gap, "seconds": seconds, "status": status,
+         "nodes": 1, "time_limit": limit}) + "\n")
+
+
+def _table(results: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPT), "--results", str(results), "--out", str(out)],
+                          capture_output=True, text=True)
+
+
+def test_labels_table_counts_proved_optima_and_gaps_by_hand(tmp_path):
+    data = tmp_path / "results" / "mvc" / "20-40" / "instances_0"
+    # test: a path 0-1-2 proved optimal with {1}; a triangle stopped at the limit, SCIP's gap 0.5
+    _label(data / "test", "test_000", [(0, 1), (1, 2)], [1], "optimal", 0.0, 0.1, 20)
+    _label(data / "test", "test_001", [(0, 1), (1, 2), (0, 2)], [0, 1], "timelimit", 0.5, 20.0, 20)
+    # labelled: one label with no dual bound (gap null): unbounded, never optimal
+    _label(data / "labelled", "labelled_000", [(0, 1)], [0], "timelimit", None, 10.0, 10)
+    got = _table(tmp_path / "results", tmp_path / "out")
+    assert got.returncode == 0, got.stderr
+    t = pd.read_csv(tmp_path / "out" / "mvc_labels.csv").set_index("split")
+    # by hand: test 2 labels, 1 proved; gaps 0 and 0.5 -> mean 0.25, max 0.5; seconds (0.1 + 20) / 2
+    assert t.loc["test", "labels"] == 2 and t.loc["test", "proved_optimal"] == 1
+    assert t.loc["test", "gap_mean"] == pytest.approx(0.25) and t.loc["test", "gap_max"] == pytest.approx(0.5)
+    assert t.loc["test", "seconds_mean"] == pytest.approx(10.05)
+    assert t.loc["test", "time_limit"] == 20
+    assert t.loc["labelled", "proved_optimal"] == 0 and t.loc["labelled", "gap_max"] == float("inf")
+    assert "validation" not in t.index  # no validation labels: no row
+    assert "| 20-40 | test | 20 | 2 | 1 | 0.2500 | 0.5000 | 10.1 |" in (tmp_path / "out" / "mvc_labels.md").read_text()
+
+
+def test_labels_table_refuses_a_label_whose_cover_misses_an_edge(tmp_path):
+    data = tmp_path / "results" / "mvc" / "20-40" / "instances_0"
+    _label(data / "test", "test_000", [(0, 1), (1, 2)], [0], "optimal", 0.0, 0.1, 20)  # edge 1-2 uncovered
+    got = _table(tmp_path / "results", tmp_path / "out")
+    assert got.returncode != 0 and "Traceback" not in got.stderr
+    assert "test_000.label.json" in got.stderr and len(got.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_method_labels_labels_every_split_and_writes_no_run_record(tmp_path):
+    data, results = tmp_path / "data", tmp_path / "runs"
+    args = [a for a in TINY_MVC if a != "quiet=true"]
+    got = run_cli(tmp_path, *args, "method=labels", f"env.data_dir={data}", res=results)
+    ok(got)
+    assert not results.exists()  # the labels beside the instances are the record
+    sizes = {"labelled": 2, "validation": 1, "test": 3}  # TINY_MVC's env.sizes
+    assert f"env.sizes={{labelled: 2, unlabelled: 2, validation: 1, test: 3}}" in TINY_MVC
+    for split in ("labelled", "validation", "test"):
+        found = sorted(data.glob(f"*/instances_0/{split}/*.label.json"))
+        assert len(found) == sizes[split], split
+    assert not list(data.glob("*/instances_0/unlabelled/*.label.json"))  # the unlabelled graphs stay unlabelled
+    again = run_cli(tmp_path, *args, "method=labels", f"env.data_dir={data}", res=results)
+    ok(again)
+    assert "labels ready" in again.stdout
