@@ -48,7 +48,10 @@ def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
         p = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--family", "mvc", "--results",
                             str(RESULTS), "--out", str(tmp_path), *extra], capture_output=True, text=True, timeout=300)
         assert p.returncode == 0, p.stderr
-    for name in ("mvc.md", "mvc.csv", "mvc_claims.md", "mvc_claims.csv"):
+    p = subprocess.run([sys.executable, str(ROOT / "scripts" / "mvc_labels.py"), "--results", str(RESULTS), "--out",
+                        str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    for name in ("mvc.md", "mvc.csv", "mvc_claims.md", "mvc_claims.csv", "mvc_labels.md", "mvc_labels.csv"):
         assert (tmp_path / name).read_bytes() == (RESULTS / "tables" / name).read_bytes(), name
     assert (tmp_path / "mvc.png").read_bytes() == (RESULTS / "figures" / "mvc.png").read_bytes()
 
