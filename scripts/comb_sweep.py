@@ -174,13 +174,18 @@ def ilp_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def sweep_folders(results: Path, prefix: str, sweep: str) -> list[Path]:
+    """The sweep's setting folders (``<prefix>...``) under ``results``, or the one line saying there are none."""
+    folders = sorted(f for f in results.glob(f"{prefix}*") if f.is_dir())
+    if not folders:
+        fail(f"no experiment=sweep_{sweep} runs under {results} (make sweep-{sweep})")
+    return folders
+
+
 def ilp_main(results: Path, out: Path) -> int:
     from copier_run.combinatorial.nodesel import N_FEATURES
 
-    folders = sorted(f for f in results.glob("hidden*") if f.is_dir())
-    if not folders:
-        fail(f"no experiment=sweep_ilp runs under {results} (make sweep-ilp)")
-    frames = dict(ilp_setting(f) for f in folders)
+    frames = dict(ilp_setting(f) for f in sweep_folders(results, "hidden", "ilp"))
     ref = results / "reference"
     reference = comb_table.load(ref, "mvc", split="validation") if ref.is_dir() else None
     return write(out, "sweep_ilp", ilp_compute(frames, reference, N_FEATURES), ILP_COLUMNS, ilp_markdown)
@@ -251,11 +256,8 @@ def path_markdown(rows: list[dict]) -> str:
 def path_main(results: Path, out: Path) -> int:
     from copier_run.combinatorial.nodesel import N_FEATURES
 
-    folders = sorted(f for f in results.glob("hidden*") if f.is_dir())
-    if not folders:
-        fail(f"no experiment=sweep_path runs under {results} (make sweep-path)")
-    return write(out, "sweep_path", path_compute(dict(path_setting(f) for f in folders), N_FEATURES), PATH_COLUMNS,
-                 path_markdown)
+    frames = dict(path_setting(f) for f in sweep_folders(results, "hidden", "path"))
+    return write(out, "sweep_path", path_compute(frames, N_FEATURES), PATH_COLUMNS, path_markdown)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -271,10 +273,8 @@ def main(argv: list[str] | None = None) -> int:
         return ilp_main(a.results, a.out)
     if a.sweep == "path":
         return path_main(a.results, a.out)
-    folders = sorted(f for f in a.results.glob("demo_c*") if f.is_dir())
-    if not folders:
-        fail(f"no experiment=sweep_mvc runs under {a.results} (make sweep-mvc)")
-    return write(a.out, "sweep_mvc", compute(dict(setting(f) for f in folders)), COLUMNS, markdown)
+    frames = dict(setting(f) for f in sweep_folders(a.results, "demo_c", "mvc"))
+    return write(a.out, "sweep_mvc", compute(frames), COLUMNS, markdown)
 
 
 if __name__ == "__main__":

@@ -44,7 +44,8 @@ def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes():
 
 
 def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
-    for script, extra in (("comb_table.py", ["--figure", str(tmp_path / "mvc.png"), "--whole-scales"]), ("comb_claims.py", ["--whole-scales"])):
+    for script, extra in (("comb_table.py", ["--figure", str(tmp_path / "mvc.png"), "--whole-scales"]),
+                          ("comb_claims.py", ["--whole-scales"])):  # as make table-mvc and fig-mvc run them
         p = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--family", "mvc", "--results",
                             str(RESULTS), "--out", str(tmp_path), *extra], capture_output=True, text=True, timeout=300)
         assert p.returncode == 0, p.stderr

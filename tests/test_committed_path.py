@@ -74,7 +74,8 @@ def test_every_committed_path_passes_the_checker_and_costs_its_length(method):
 
 
 def test_committed_path_tables_and_figure_regenerate_byte_for_byte(tmp_path):
-    for script, extra in (("comb_table.py", ["--figure", str(tmp_path / "path.png"), "--whole-scales"]), ("comb_claims.py", ["--whole-scales"])):
+    for script, extra in (("comb_table.py", ["--figure", str(tmp_path / "path.png"), "--whole-scales"]),
+                          ("comb_claims.py", ["--whole-scales"])):  # as make table-path and fig-path run them
         p = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--family", "path_planning",
                             "--results", str(RESULTS), "--out", str(tmp_path), *extra],
                            capture_output=True, text=True, timeout=300)

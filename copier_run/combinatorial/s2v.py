@@ -375,7 +375,7 @@ def rollout(net: S2VNet, insts: list[GraphInstance], eps: float = 0.0, rng: np.r
 def _residual_batch(inst: GraphInstance, added: int) -> tuple[Batch, np.ndarray]:
     """:func:`make_batch` of one state whose instance holds only its uncovered edges (``added`` vertices in S);
     also returns the candidates.  The same arrays in the same order as make_batch builds, so the network's
-    Q-values are the same floats: it only skips the masks and concatenations that a lone residual state needs not.
+    Q-values are the same floats: it only skips the masks and concatenations that a lone residual state does not need.
     """
     n, src, dst = inst.n, inst.src, inst.dst
     deg = np.bincount(src, minlength=n)
