@@ -229,6 +229,8 @@ def aggregate(b: Batch, mu: torch.Tensor) -> torch.Tensor:
 
     (A CSR product was 4x faster than torch.sparse.mm on COO, which was 4x faster than gather + index_add_.)
     """
+    if not torch.is_grad_enabled():  # acting (inference mode): no backward to define, and a Function call costs
+        return b.adj @ mu  # more than the product itself on a small residual graph; the same product, the same floats
     return _SymmetricSpMM.apply(b.adj, mu)
 
 
@@ -256,8 +258,9 @@ class S2VNet(nn.Module):
         edge_term = b.deg * self.theta3(F.relu(self.theta4(b.w)))[b.graph_index]
         base = self.theta1 + edge_term
         mu = F.relu(base)  # the first round: mu^0 = 0 sends no message
+        w2 = self.theta2.weight  # F.linear, not the module call: the same product, without the hooks' overhead
         for _ in range(self.rounds - 1):
-            mu = F.relu(base + self.theta2(aggregate(b, mu)))
+            mu = F.relu(base + F.linear(aggregate(b, mu), w2))
         return mu
 
     def forward(self, b: Batch) -> torch.Tensor:
