@@ -131,8 +131,8 @@ def test_the_shipped_demo_c_is_the_committed_sweeps_choice():
 
 
 @pytest.mark.parametrize("sweep", ["mvc", "ilp"])
-def test_a_combinatorial_sweeps_table_regenerates_and_the_readme_copies_it(tmp_path, sweep):
-    from test_committed_results import assert_readme_copies
+def test_a_combinatorial_sweeps_table_regenerates_and_docs_mvc_copies_it(tmp_path, sweep):
+    from test_committed_results import assert_docs_copy
 
     if not (ROOT / "results" / "sweeps" / sweep).exists():
         pytest.skip(f"the sweep's records are not committed yet (make sweep-{sweep})")
@@ -140,7 +140,7 @@ def test_a_combinatorial_sweeps_table_regenerates_and_the_readme_copies_it(tmp_p
                             "--out", str(tmp_path)]) == 0
     for name in (f"sweep_{sweep}.md", f"sweep_{sweep}.csv"):
         assert (tmp_path / name).read_bytes() == (ROOT / "results" / "tables" / name).read_bytes(), name
-    assert_readme_copies((f"sweep_{sweep}.md",), f"make table-sweep-{sweep}")
+    assert_docs_copy((f"sweep_{sweep}.md",), f"make table-sweep-{sweep}")
 
 
 # ---------------------------------------------------------------- the ILP view's sweep (experiment=sweep_ilp)

@@ -53,10 +53,10 @@ def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
     assert (tmp_path / "mvc.png").read_bytes() == (RESULTS / "figures" / "mvc.png").read_bytes()
 
 
-def test_readme_copies_the_generated_mvc_tables():
-    from test_committed_results import assert_readme_copies
+def test_docs_mvc_page_copies_the_generated_mvc_tables():
+    from test_committed_results import assert_docs_copy
 
-    assert_readme_copies(("mvc.md", "mvc_claims.md"), "make table-mvc")
+    assert_docs_copy(("mvc.md", "mvc_claims.md"), "make table-mvc")
 
 
 @pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3),

@@ -84,10 +84,10 @@ def test_committed_path_tables_and_figure_regenerate_byte_for_byte(tmp_path):
     assert (tmp_path / "path.png").read_bytes() == (RESULTS / "figures" / "path.png").read_bytes()
 
 
-def test_readme_copies_the_generated_path_tables():
-    from test_committed_results import assert_readme_copies
+def test_docs_path_page_copies_the_generated_path_tables():
+    from test_committed_results import assert_docs_copy
 
-    assert_readme_copies(("path.md", "path_claims.md"), "make table-path")
+    assert_docs_copy(("path.md", "path_claims.md"), "make table-path")
 
 
 @pytest.mark.parametrize("method,n", [("scip", 2), ("scip_qcqp", 1)])

@@ -1,7 +1,7 @@
 """The committed reproduction: results/control holds every run of the control table and
 results/sweeps every run of the held-out sweeps that chose its settings; the committed tables and
-figures are exactly what the scripts make from those CSVs, the README's claims and sweep tables are
-those files' tables, the env configs hold what the sweeps chose, and the code still makes those
+figures are exactly what the scripts make from those CSVs, the claims, sweep and control tables of
+docs/control.md are those files' tables, the env configs hold what the sweeps chose, and the code still makes those
 CSVs (the first 25 iterations of one run per env and of two sweep runs, re-run in-process, row for
 row, against the rows of this machine kind where they are recorded: tests/reruns.py).
 
@@ -75,29 +75,45 @@ def tables(md: str) -> list[str]:
     return out
 
 
-def assert_readme_copies(names, make: str) -> None:
-    """Every markdown table of each generated file in results/tables/ stands in the README as it is."""
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+#: the one documentation page that copies the tables of each generated file in results/tables/
+TABLE_PAGES = {
+    "control.md": "docs/control.md", "control_claims.md": "docs/control.md", "sweep.md": "docs/control.md",
+    "mvc.md": "docs/mvc.md", "mvc_claims.md": "docs/mvc.md",
+    "sweep_mvc.md": "docs/mvc.md", "sweep_ilp.md": "docs/mvc.md",
+    "path.md": "docs/path.md", "path_claims.md": "docs/path.md",
+}
+
+
+def page_text(name: str) -> tuple[str, str]:
+    """(the page that copies results/tables/<name>, its text)"""
+    page = TABLE_PAGES[name]
+    return page, (ROOT / page).read_text(encoding="utf-8")
+
+
+def assert_docs_copy(names, make: str) -> None:
+    """Every markdown table of each generated file in results/tables/ stands as it is in its page (TABLE_PAGES)."""
     for name in names:
+        page, text = page_text(name)
         found = tables((TABLES / name).read_text(encoding="utf-8"))
         assert found, name
         for t in found:
-            assert t in readme, f"README's copy of a table of {name} differs: run {make}"
+            assert t in text, f"{page}'s copy of a table of {name} differs: run {make}"
 
 
-def test_readme_claims_and_sweep_tables_are_the_generated_ones():
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+def test_docs_control_page_copies_the_claims_sweep_and_control_tables():
     for name, n in (("control_claims.md", 1), ("sweep.md", 2)):
+        page, text = page_text(name)
         found = tables((TABLES / name).read_text(encoding="utf-8"))
         assert len(found) == n, name
         for t in found:
-            assert t in readme, f"README's copy of a table of {name} differs: run make table-control table-sweep"
+            assert t in text, f"{page}'s copy of a table of {name} differs: run make table-control table-sweep"
     # control.md: per metric (greedy, stochastic, train) mean ± std, IQM, P(CoPiEr > PG); then the KL.
-    # The README shows greedy's and train's mean ± std and P, and the KL.
+    # Its page shows greedy's and train's mean ± std and P, and the KL.
+    page, text = page_text("control.md")
     found = tables((TABLES / "control.md").read_text(encoding="utf-8"))
     assert len(found) == 3 * 3 + 1
     for i in (0, 2, 6, 8, 9):
-        assert found[i] in readme, f"README's copy of table {i} of control.md differs"
+        assert found[i] in text, f"{page}'s copy of table {i} of control.md differs"
 
 
 def test_env_configs_hold_what_the_sweeps_chose():
