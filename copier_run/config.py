@@ -301,7 +301,9 @@ RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_
 
 def _schema_fields(schema: type) -> dict[str, Any]:
     """Field name -> type of a schema dataclass, Optional[...] unwrapped."""
-    hints = get_type_hints(schema, globalns=globals())
+    # each schema's names resolve in its own module (plan.register_family's schemas live in the user's;
+    # LearnerOverrides has this module's __module__ for the same reason)
+    hints = get_type_hints(schema)
     out = {}
     for f in fields(schema):
         t = hints[f.name]

@@ -20,7 +20,7 @@ from copier_run import learners
 from copier_run.envs import check_env_id
 from copier_run.errors import ConfigError
 from copier_run.records import RunPaths
-from copier_run.config import FAMILY_KEYS, Family, family_of, unknown_keys
+from copier_run.config import ENV_SCHEMAS, FAMILY_KEYS, Family, family_of, unknown_keys
 from copier_run.views import SPLITS, View, make_views
 
 CONTROL_METHODS = ("copier", "single", "union", "full")
@@ -152,6 +152,34 @@ def check_family_keys(cfg: DictConfig, overrides) -> None:
                 raise ConfigError(key, None, f"does not apply to {here} (it belongs to the {other} family)")
 
 
+#: combinatorial families registered from outside the package: env.family -> planner(cfg) -> CombPlan
+FAMILIES: dict = {}
+
+
+def register_family(name: str, schema: type, planner, keys: tuple[str, ...] = ("exchange.to",)) -> None:
+    """Make a combinatorial family known to ``copier-run`` from the user's own module.
+
+    Why this hook exists: without it, a family needs edits inside the package (config.py: its schema,
+    ``Family``, ``ENV_SCHEMAS``, ``FAMILY_KEYS``, ``register()``; this module's dispatch below), which
+    users running co-training on their own problems should not have to make (docs/extending.md,
+    "A new combinatorial family"). It adds the
+    same entries that mvc and path_planning have: ``schema`` (a dataclass whose ``family`` field
+    defaults to ``name``) as ``schema/env/<name>``, so that an env file types itself with
+    ``/schema/env@_here_: <name>``; ``keys``, the top-level keys only this family accepts; and
+    ``planner(cfg)``, which checks the composed config and returns its
+    :class:`~copier_run.combinatorial.experiment.CombPlan`. Call it in the process that composes the
+    config, before ``copier_run.cli.entry()`` runs.
+    """
+    from hydra.core.config_store import ConfigStore
+
+    if name in ENV_SCHEMAS and FAMILIES.get(name) is not planner:
+        raise ValueError(f"env family {name!r} is already defined")
+    ENV_SCHEMAS[name] = schema
+    FAMILY_KEYS[name] = tuple(keys)
+    ConfigStore.instance().store(group="schema/env", name=name, node=schema)
+    FAMILIES[name] = planner
+
+
 def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
     """Check ``cfg`` and plan its run; ``overrides`` are the command line's (for precedence)."""
     method = cfg.method.value
@@ -161,6 +189,9 @@ def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
     check_family_keys(cfg, overrides)
     for key in ("seed", "torch_threads"):
         check_range(key, cfg[key], *INT_RANGES[key])
+    if family_of(cfg) in FAMILIES:  # a family registered with register_family
+        check_results_dir(cfg.results_dir)
+        return FAMILIES[family_of(cfg)](cfg)
     if family_of(cfg) == Family.mvc.value:
         check_results_dir(cfg.results_dir)
         from copier_run.combinatorial.mvc_run import make_mvc_plan
