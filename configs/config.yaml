@@ -18,7 +18,7 @@ seed: 0
 # The budget of one compared policy (CoPiEr splits it across its views). 200k steps on Acrobot
 # runs in a few minutes on 2 cores; the paper-scale budget is in experiment=control_table.
 total_timesteps: 200000
-lam: ${oc.select:env.lam,0.0}  # per-env default (README sweep); control only: the combinatorial envs have none
+lam: ${oc.select:env.lam,0.0}  # per-env default (the lambda sweep: docs/control.md); control only: the combinatorial envs have none
 lam_schedule: constant
 eval_episodes: 10
 eval_every: 10

@@ -243,7 +243,7 @@ def numerics_id() -> str:
     CPU vendor and the widest vector instruction set torch, numpy and MKL dispatch to at run time
     (``x86_64-GenuineIntel-avx512``, ``x86_64-AuthenticAMD-avx2``). The same code gives bit-identical
     rows on the same kind; on another kind the last bits of float sums differ, an RL run drifts from
-    the first update and SCIP may end at another of equally good nodes (measured: README, "Records")."""
+    the first update and SCIP may end at another of equally good nodes (measured: docs/records.md)."""
     vendor, flags = "unknown", set()
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as f:

@@ -123,7 +123,7 @@ def memory_check(results_dir: str) -> dict:
 
 
 def markdown(path: Path) -> str:
-    """The README's performance table, with each mode's rate relative to raw on the same env."""
+    """The performance table (docs/performance.md), with each mode's rate relative to raw on the same env."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     raw = {r["env"]: float(r["steps_per_s"]) for r in rows if r["mode"] == "raw"}

@@ -2,7 +2,7 @@
 
     python scripts/control_claims.py --results results/control --out results/tables [--seeds 0 .. 9] [--strict]
 
-Writes ``control_claims.md`` (the README's claims table) and ``control_claims.csv`` (tidy: claim,
+Writes ``control_claims.md`` (the claims table docs/control.md copies) and ``control_claims.csv`` (tidy: claim,
 metric, statistic, value, ci_low, ci_high, verdict). Each claim is judged twice: on the greedy
 evaluation return (ours) and on the training-episode return (the closest to garage's metric, which
 the paper reports); the KL claims do not depend on the metric. Statistics and intervals are those

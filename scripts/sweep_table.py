@@ -6,7 +6,7 @@ Reads the runs of ``experiment=sweep_swimmer`` (``<results>/swimmer/<setting>/sw
 and ``experiment=sweep_lam`` (``<results>/lam/lam<lam>/<env>/<views>/copier``, and the reference
 ``<results>/lam/single/<env>/<views>/single``; Swimmer's is the chosen row of its learner sweep),
 each checked by ``control_data.read_run``, and
-writes ``sweep.md`` (the README's sweep tables) and ``sweep.csv`` (tidy: sweep, env, setting,
+writes ``sweep.md`` (the sweep tables docs/control.md copies) and ``sweep.csv`` (tidy: sweep, env, setting,
 method, view, mean, std, n, kl, score, chosen). The rules (configs/experiment/sweep_*.yaml):
 
 - Swimmer's learner: the (gamma, n_steps x n_envs) of the single-view PG baseline whose final

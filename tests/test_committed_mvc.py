@@ -60,7 +60,7 @@ def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
 def test_docs_mvc_page_copies_the_generated_mvc_tables():
     from test_committed_results import assert_docs_copy
 
-    assert_docs_copy(("mvc.md", "mvc_claims.md"), "make table-mvc")
+    assert_docs_copy(("mvc.md", "mvc_claims.md", "mvc_labels.md"), "make table-mvc")
 
 
 @pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3),

@@ -36,7 +36,7 @@ def anchors(page: Path) -> set[str]:
 
 def test_docs_pages_exist():
     names = {p.name for p in PAGES[1:]}
-    assert {"README.md", "control.md", "mvc.md", "path.md", "records.md", "sweeps.md", "performance.md"} <= names
+    assert {"README.md", "control.md", "mvc.md", "path.md", "records.md", "sweeps.md", "performance.md", "extending.md"} <= names
 
 
 def test_docs_every_relative_link_points_to_an_existing_file_and_heading():
@@ -71,6 +71,8 @@ def test_docs_name_only_existing_make_targets():
         commands = re.findall(r"`make ([^`]+)`", prose(page)) + re.findall(r"^make ([^#\n]+)", code, re.M)
         for command in commands:
             for t in command.split():
+                if re.fullmatch(r"[A-Z_]+=\S*", t):  # a make variable (make reproduce-mvc MVC_SCALES=...)
+                    continue
                 named += 1
                 if t not in targets:
                     bad.append(f"{page.relative_to(ROOT)}: make {t}")

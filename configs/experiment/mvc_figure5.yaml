@@ -6,7 +6,7 @@
 #   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=labels     # labels first
 #   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
 # (`make reproduce-mvc` runs all four scales, labels first, and adds gurobi when gurobipy is installed.)
-# Departures from the defaults, for time (the wall times measured: README, "The committed reproduction"):
+# Departures from the defaults, for time (the wall times measured: docs/mvc.md, "The committed reproduction"):
 # - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120),
 #   at every scale (their proved gaps: results/tables/mvc_labels.md);
 # - S2V-DQN: 300 DQN updates per round (default 2000), epsilon annealed over the run's 1200 updates

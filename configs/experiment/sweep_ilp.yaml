@@ -14,7 +14,7 @@
 # then the smaller beta. scripts/comb_sweep.py --sweep ilp applies it; configs/ilp_learner/ranknet.yaml
 # holds the winner (tests/test_comb_sweep.py checks that it does). Node features are not swept: one
 # feature set ships (nodesel.FEATURE_NAMES); MVC-specific features were measured and not adopted
-# (README, "Node selection against its limits").
+# (docs/mvc.md, "Node selection against its limits").
 defaults:
   - mvc_figure5
   - override /env: mvc

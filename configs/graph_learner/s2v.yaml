@@ -1,6 +1,6 @@
 # S2V-DQN with demonstrations (copier_run/combinatorial/s2v.py documents each key). The original code's
 # settings (Dai et al. 2017, Hanjun-Dai/graph_comb_opt, code/s2v_mvc) unless a comment says otherwise;
-# the departures were measured on the committed 100-200 validation graphs (README, "The graph view").
+# the departures were measured on the committed 100-200 validation graphs (docs/mvc.md, "The graph view").
 embed_dim: 64
 rounds: 5
 reg_hidden: 32

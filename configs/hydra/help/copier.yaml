@@ -24,7 +24,7 @@ footer: |
   learner key; of two values for one key on the command line, the last wins.
   Records: <results_dir>/<env>/<views>/<method>/seed_<n>.{csv,yaml,json}; combinatorial runs:
   <results_dir>/<family>/<scale>/<method>/seed_<n>.* and one checked solution file per solve.
-  README.md has the rest.
+  README.md is the way in; docs/ has the rest.
   Hydra's own flags: --hydra-help.
 template: |
   ${hydra.help.header}
