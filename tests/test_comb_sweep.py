@@ -130,8 +130,8 @@ def test_the_shipped_demo_c_is_the_committed_sweeps_choice():
     assert shipped == best, scores
 
 
-@pytest.mark.parametrize("sweep", ["mvc", "ilp"])
-def test_a_combinatorial_sweeps_table_regenerates_and_docs_mvc_copies_it(tmp_path, sweep):
+@pytest.mark.parametrize("sweep", ["mvc", "ilp", "path"])
+def test_a_combinatorial_sweeps_table_regenerates_and_its_docs_page_copies_it(tmp_path, sweep):
     from test_committed_results import assert_docs_copy
 
     if not (ROOT / "results" / "sweeps" / sweep).exists():

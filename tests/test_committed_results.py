@@ -80,7 +80,7 @@ TABLE_PAGES = {
     "control.md": "docs/control.md", "control_claims.md": "docs/control.md", "sweep.md": "docs/control.md",
     "mvc.md": "docs/mvc.md", "mvc_claims.md": "docs/mvc.md", "mvc_labels.md": "docs/mvc.md",
     "sweep_mvc.md": "docs/mvc.md", "sweep_ilp.md": "docs/mvc.md",
-    "path.md": "docs/path.md", "path_claims.md": "docs/path.md",
+    "path.md": "docs/path.md", "path_claims.md": "docs/path.md", "sweep_path.md": "docs/path.md",
 }
 
 
