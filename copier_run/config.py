@@ -369,7 +369,7 @@ MVC_NODE_BUDGETS = {"20-40": 20, "100-200": 100, "200-300": 200, "300-400": 300,
 def mvc_node_budget(scale: str) -> int:
     """``${mvc_node_budget:${.scale}}`` in configs/env/mvc.yaml: a scale run alone gets its own budget."""
     if scale not in MVC_NODE_BUDGETS:
-        raise ValueError(f"env.scale={scale!r}: choose one of {', '.join(MVC_NODE_BUDGETS)}")
+        raise ValueError(f"env.scale={scale}: choose one of {', '.join(MVC_NODE_BUDGETS)}")
     return MVC_NODE_BUDGETS[scale]
 
 

@@ -50,6 +50,9 @@ def composition_error(exc: Exception, overrides: list[str] = ()) -> str:
     first = _first_line(exc)
     cause = exc.__cause__ or exc.__context__
     why = _first_line(cause) if cause else ""
+    resolving = re.match(r"ValueError raised while resolving interpolation: (.+)", first)
+    if resolving:  # a resolver of ours (config.mvc_node_budget) already says "key=value: why"
+        return resolving.group(1)
     deleting = re.match(r"Error merging override (~\S+)", first)
     if deleting and "does not support deletion" in why:  # ~env.lam: a key of a nested schema
         return f"{deleting.group(1)}: {REQUIRED}"  # (the root's keys: deleted_required)

@@ -134,7 +134,8 @@ def test_a_scale_run_alone_gets_the_original_codes_node_budget(scale, budget):
 def test_a_scale_without_a_budget_is_one_line(tmp_path, capsys, monkeypatch):
     r = run_entry(tmp_path / "cwd", ["env=mvc", "env.scale=50-60", f"env.data_dir={tmp_path / 'data'}"],
                   capsys, monkeypatch)
-    assert_one_line(r, 2, "env.scale='50-60'", "100-200")
+    line = assert_one_line(r, 2, "env.scale=50-60", "100-200")
+    assert line.removeprefix("copier-run: error: ").startswith("env.scale=50-60: "), line
     assert_wrote_nothing(r)
 
 
