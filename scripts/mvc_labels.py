@@ -6,7 +6,10 @@ and validation graphs, ``env.best_time_limit`` for the test graphs' best-known o
 final gap, |primal - dual| / min(|primal|, |dual|), bounds how far from optimal it can be.
 
 Every label is read through ``mvc.read_label`` (its cover re-checked against the graph beside it);
-a label that fails is one line and exit 1, and nothing is written.
+a label that fails is one line and exit 1, and nothing is written. Each label is also held against
+the simplest method that does its job, greedy max-degree with its redundant vertices removed
+(``method=greedy_pruned``'s cover: ``mvc_run.greedy_max_degree``, then ``prune_redundant``; checked): how many labels it beats, and the mean ratio of the
+label's size to its cover's (below 1: the label is the better).
 
     python scripts/mvc_labels.py --results results --out results/tables   # part of `make table-mvc`
 """
@@ -20,13 +23,14 @@ from pathlib import Path
 
 import pandas as pd
 
-COLUMNS = ["scale", "split", "time_limit", "labels", "proved_optimal", "gap_mean", "gap_max", "seconds_mean"]
+COLUMNS = ["scale", "split", "time_limit", "labels", "proved_optimal", "gap_mean", "gap_max", "seconds_mean",
+           "pruned_greedy_smaller", "label_over_pruned_greedy"]
 SPLITS = ("labelled", "validation", "test")
 
 
 def collect(results: Path) -> list[dict]:
     """One row per (scale, split, time limit) of every instance set under ``results/mvc``."""
-    from copier_run.combinatorial import mvc
+    from copier_run.combinatorial import mvc, mvc_run
     from copier_run.errors import RunError
 
     rows = []
@@ -35,7 +39,10 @@ def collect(results: Path) -> list[dict]:
             labels = []
             for path in sorted((data / split).glob("*.label.json")):
                 try:
-                    labels.append(mvc.read_label(path))
+                    lab = mvc.read_label(path)
+                    G = mvc.read_graph(path.with_name(lab["graph"] + mvc.SUFFIX))
+                    anchor = len(mvc.check_cover(G, mvc_run.prune_redundant(G, mvc_run.greedy_max_degree(G))))
+                    labels.append({**lab, "anchor": anchor})
                 except (RunError, ValueError, OSError) as exc:
                     why = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
                     raise SystemExit(f"mvc_labels: error: {why}") from None
@@ -47,16 +54,20 @@ def collect(results: Path) -> list[dict]:
                 rows.append({"scale": data.parent.name, "split": split, "time_limit": limit, "labels": len(at),
                              "proved_optimal": sum(lab["status"] == "optimal" for lab in at),
                              "gap_mean": sum(gaps) / len(gaps), "gap_max": max(gaps),
-                             "seconds_mean": sum(float(lab["seconds"]) for lab in at) / len(at)})
+                             "seconds_mean": sum(float(lab["seconds"]) for lab in at) / len(at),
+                             "pruned_greedy_smaller": sum(lab["anchor"] < lab["objective"] for lab in at),
+                             "label_over_pruned_greedy": sum(lab["objective"] / lab["anchor"] for lab in at) / len(at)})
     return rows
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| scale | split | SCIP time limit (CPU s) | labels | proved optimal | proved gap, mean | proved gap, max | seconds per label |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| scale | split | SCIP time limit (CPU s) | labels | proved optimal | proved gap, mean | proved gap, max | "
+             "seconds per label | pruned greedy smaller | label / pruned greedy, mean |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['scale']} | {r['split']} | {r['time_limit']:g} | {r['labels']} | {r['proved_optimal']} | "
-                     f"{r['gap_mean']:.4f} | {r['gap_max']:.4f} | {r['seconds_mean']:.1f} |")
+                     f"{r['gap_mean']:.4f} | {r['gap_max']:.4f} | {r['seconds_mean']:.1f} | {r['pruned_greedy_smaller']} | "
+                     f"{r['label_over_pruned_greedy']:.4f} |")
     return "\n".join(lines) + "\n"
 
 

@@ -38,6 +38,8 @@ def test_labels_table_counts_proved_optima_and_gaps_by_hand(tmp_path):
     _label(data / "test", "test_001", [(0, 1), (1, 2), (0, 2)], [0, 1], "timelimit", 0.5, 20.0, 20)
     # labelled: one label with no dual bound (gap null): unbounded, never optimal
     _label(data / "labelled", "labelled_000", [(0, 1)], [0], "timelimit", None, 10.0, 10)
+    # validation: a star 0-{1,2,3} labelled with its three leaves, where greedy max-degree takes the centre alone
+    _label(data / "validation", "val_000", [(0, 1), (0, 2), (0, 3)], [1, 2, 3], "timelimit", 0.2, 10.0, 10)
     got = _table(tmp_path / "results", tmp_path / "out")
     assert got.returncode == 0, got.stderr
     t = pd.read_csv(tmp_path / "out" / "mvc_labels.csv").set_index("split")
@@ -47,8 +49,12 @@ def test_labels_table_counts_proved_optima_and_gaps_by_hand(tmp_path):
     assert t.loc["test", "seconds_mean"] == pytest.approx(10.05)
     assert t.loc["test", "time_limit"] == 20
     assert t.loc["labelled", "proved_optimal"] == 0 and t.loc["labelled", "gap_max"] == float("inf")
-    assert "validation" not in t.index  # no validation labels: no row
-    assert "| 20-40 | test | 20 | 2 | 1 | 0.2500 | 0.5000 | 10.1 |" in (tmp_path / "out" / "mvc_labels.md").read_text()
+    # the anchor: on the path and the triangle greedy's pruned cover has the label's size (1 and 2 vertices)
+    assert t.loc["test", "pruned_greedy_smaller"] == 0 and t.loc["test", "label_over_pruned_greedy"] == 1.0
+    # on the star it is {0}: smaller than the label's 3 leaves, ratio 3 / 1
+    assert t.loc["validation", "pruned_greedy_smaller"] == 1 and t.loc["validation", "label_over_pruned_greedy"] == 3.0
+    assert ("| 20-40 | test | 20 | 2 | 1 | 0.2500 | 0.5000 | 10.1 | 0 | 1.0000 |"
+            in (tmp_path / "out" / "mvc_labels.md").read_text())
 
 
 def test_labels_table_refuses_a_label_whose_cover_misses_an_edge(tmp_path):
