@@ -70,12 +70,13 @@ smoke-mvc: install
 	    results_dir=results/runs/mvc-smoke
 	$(PY) scripts/comb_table.py --family mvc --results results/runs/mvc-smoke --out results/runs/mvc-smoke/tables
 
-# Figure 5 at the 100-200 scale (configs/experiment/mvc_figure5.yaml); gurobi joins when installed.
+# Figure 5 (configs/experiment/mvc_figure5.yaml); gurobi joins when installed. Each scale's labels come
+# first (method=labels: the expensive, reusable part, committed on their own), then every method at
+# every scale, two jobs at a time. The committed scale is 100-200; the paper's other three
+# (MVC_SCALES=100-200,200-300,300-400,400-500, or one alone: MVC_SCALES=300-400) wait for label limits
+# whose labels beat the pruned greedy cover (docs/mvc.md: at 10 / 20 CPU s they do not).
 MVC_ALL := $(MVC_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo ,gurobi)
-# Figure 5 at the paper's four scales. Each scale's labels come first (method=labels: the expensive,
-# reusable part, committed on their own); then every method at every scale, two jobs at a time.
-# One scale alone: make reproduce-mvc MVC_SCALES=300-400
-MVC_SCALES := 100-200,200-300,300-400,400-500
+MVC_SCALES := 100-200
 labels-mvc: install
 	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=$(MVC_SCALES) method=labels env.label_jobs=2 \
 	    hydra.launcher.n_jobs=1
