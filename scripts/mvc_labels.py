@@ -8,8 +8,9 @@ final gap, |primal - dual| / min(|primal|, |dual|), bounds how far from optimal 
 Every label is read through ``mvc.read_label`` (its cover re-checked against the graph beside it);
 a label that fails is one line and exit 1, and nothing is written. Each label is also held against
 the simplest method that does its job, greedy max-degree with its redundant vertices removed
-(``method=greedy_pruned``'s cover: ``mvc_run.greedy_max_degree``, then ``prune_redundant``; checked): how many labels it beats, and the mean ratio of the
-label's size to its cover's (below 1: the label is the better).
+(``method=greedy_pruned``'s cover: ``mvc_run.greedy_max_degree``, then ``prune_redundant``; checked):
+how many labels it beats, and the mean ratio of the label's size to its cover's (below 1: the label
+is the better).
 
     python scripts/mvc_labels.py --results results --out results/tables   # part of `make table-mvc`
 """
@@ -37,10 +38,10 @@ def collect(results: Path) -> list[dict]:
     for data in sorted((results / "mvc").glob("*/instances_*")):
         for split in SPLITS:
             labels = []
-            for path in sorted((data / split).glob("*.label.json")):
-                try:
-                    lab = mvc.read_label(path)
-                    G = mvc.read_graph(path.with_name(lab["graph"] + mvc.SUFFIX))
+            for path in sorted((data / split).glob("*" + mvc.LABEL_SUFFIX)):
+                try:  # a label without its graph is an error too (read_graph: one line naming the file)
+                    G = mvc.read_graph(path.with_name(path.name.removesuffix(mvc.LABEL_SUFFIX) + mvc.SUFFIX))
+                    lab = mvc.read_label(path, G)  # the graph read once: the label's check and the anchor share it
                     anchor = len(mvc.check_cover(G, mvc_run.prune_redundant(G, mvc_run.greedy_max_degree(G))))
                     labels.append({**lab, "anchor": anchor})
                 except (RunError, ValueError, OSError) as exc:

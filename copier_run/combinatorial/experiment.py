@@ -229,11 +229,11 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
     cfg = plan.cfg
     stem = plan.stem
     meta_path, cfg_path, csv_path = stem.with_suffix(".json"), stem.with_suffix(".yaml"), stem.with_suffix(".csv")
+    if plan.problem.methods[cfg.method.value][1] == "labels":  # no run record, so no lock or config to compare
+        return label_all(plan)
     resolved = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
     resolved.pop("lam", None)  # the control families' weight (refused here): no part of this run's record
     comparable = {k: v for k, v in resolved.items() if k not in RUNTIME_KEYS}
-    if plan.problem.methods[cfg.method.value][1] == "labels":
-        return label_all(plan)
     lock = RunLock(stem.with_suffix(".lock"))
     holder = lock.held_elsewhere()
     if holder:
