@@ -66,18 +66,14 @@ def main(cfg: DictConfig) -> str:
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
-    from copier_run.plan import make_plan
-    from copier_run.runner import run
+    from copier_run.families import make_plan, runner
 
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN
     try:
         plan = make_plan(cfg, list(hc.overrides.task))
+        run = runner(plan)
         mark_started()
-        if getattr(plan, "family", "control") != "control":
-            from copier_run.combinatorial.experiment import run as run_combinatorial
-
-            return run_combinatorial(plan, multirun=multirun)
         return run(plan, multirun=multirun)
     except RunError as exc:
         if multirun:  # one job's problem: say it, and let the sweep's other jobs run

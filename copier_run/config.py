@@ -3,7 +3,7 @@
 Hydra merges every YAML file and command-line override into these dataclasses, so a misspelt key
 or a value of the wrong type is rejected while composing, before anything runs or is written.
 Checks that need more than a type (index ranges, positivity, a registered env id) live in
-:func:`copier_run.plan.make_plan`.
+:func:`copier_run.families.make_plan`.
 """
 
 from __future__ import annotations
@@ -302,7 +302,7 @@ RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_
 
 def _schema_fields(schema: type) -> dict[str, Any]:
     """Field name -> type of a schema dataclass, Optional[...] unwrapped."""
-    # each schema's names resolve in its own module (plan.register_family's schemas live in the user's;
+    # each schema's names resolve in its own module (families.register_family's schemas live in the user's;
     # LearnerOverrides has this module's __module__ for the same reason)
     hints = get_type_hints(schema)
     out = {}
@@ -352,7 +352,7 @@ ENV_SCHEMAS = {Family.control.value: EnvConfig, Family.mvc.value: MvcEnvConfig,
 #: top-level keys and groups that belong to one family only (refused in the others)
 FAMILY_KEYS = {
     # lam weighs the control families' auxiliary loss; the combinatorial ones weigh their
-    # demonstrations by graph_learner.demo_c (MVC) and have no exchange modes (plan.check_family_keys)
+    # demonstrations by graph_learner.demo_c (MVC) and have no exchange modes (families.check_family_keys)
     Family.control.value: ("views", "learner", "learner_a", "learner_b", "lam", "lam_schedule", "lam_final",
                            "total_timesteps", "eval_episodes", "eval_every", "diagnostics", "exchange.mode",
                            "exchange.loss", "logger"),

@@ -21,7 +21,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import MissingConfigException, OverrideParseException
 from omegaconf import DictConfig, OmegaConf
 
-from copier_run.config import RUNTIME_KEYS, bool_keys
+from copier_run.config import bool_keys
 from copier_run.errors import ConfigError, RunError
 
 #: Hydra flags after which no job runs (the help texts)
@@ -127,14 +127,16 @@ def run_stem(plan) -> Path:
 def run_identity(plan) -> str:
     """What the runner compares on a rerun to tell one run from another in the same folder: the
     resolved config without the keys that only change how a run is reported or stored (and, for
-    the control baselines, the keys only CoPiEr reads)."""
+    the baselines, the keys only the learned methods read)."""
     resolved = OmegaConf.to_container(plan.cfg, resolve=True, enum_to_str=True)
     if hasattr(plan, "paths"):  # a control plan
-        from copier_run.runner import comparable
+        from copier_run.control.runner import comparable
 
         resolved = comparable(resolved)
     else:
-        resolved = {k: v for k, v in resolved.items() if k not in RUNTIME_KEYS}
+        from copier_run.combinatorial.experiment import comparable
+
+        resolved = comparable(plan, resolved)
     return json.dumps(resolved, sort_keys=True, default=str)
 
 
@@ -180,7 +182,7 @@ def sweep_jobs(overrides) -> list[list[str]] | None:
 
 def plan_job(configs: str, overrides: list[str]):
     """Compose one job and plan it: (its first problem as one line, None) or (None, the plan)."""
-    from copier_run.plan import make_plan  # torch and SB3 load only once a job is checked
+    from copier_run.families import make_plan  # torch and SB3 load only once a job is checked
 
     try:
         with initialize_config_dir(configs, version_base="1.3"):

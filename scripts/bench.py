@@ -87,8 +87,8 @@ def bench_runner(env: str, method: str, steps: int, results_dir: str) -> dict:
     from hydra import compose, initialize_config_dir
 
     from copier_run.cli import CONFIGS
-    from copier_run.plan import make_plan
-    from copier_run.runner import run
+    from copier_run.families import make_plan
+    from copier_run.control.runner import run
 
     budget = steps // 2 if method == "single" else steps  # single trains each of 2 views on the budget
     overrides = [f"env={env}", f"method={method}", "learner=pg", f"total_timesteps={budget}",

@@ -42,8 +42,8 @@ def preload() -> None:
 
     import copier_run.cli  # noqa: F401
     import copier_run.combinatorial.experiment  # noqa: F401
-    import copier_run.plan  # noqa: F401
-    import copier_run.runner  # noqa: F401
+    import copier_run.control.plan  # noqa: F401
+    import copier_run.control.runner  # noqa: F401
 
     # one intra-op thread here, so no OpenMP worker threads exist when this process forks (a fork
     # of a process whose OpenMP pool is running can hang in the child's first parallel region)

@@ -7,8 +7,8 @@ import torch as th
 from omegaconf import OmegaConf
 
 from copier_run.config import LearnerConfig
-from copier_run.learners import build
-from copier_run.learners.aux import AuxOptimizer, Targets, attach, dist_params, kl, log_prob
+from copier_run.control.learners import build
+from copier_run.control.learners.aux import AuxOptimizer, Targets, attach, dist_params, kl, log_prob
 
 th.set_num_threads(1)
 

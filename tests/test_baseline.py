@@ -7,7 +7,7 @@ import torch as th
 from stable_baselines3.common.callbacks import StopTrainingOnMaxEpisodes
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from copier_run.learners.pg import EpisodeReturns, VPG, LinearFeatureBaseline
+from copier_run.control.learners.pg import EpisodeReturns, VPG, LinearFeatureBaseline
 
 th.set_num_threads(1)
 

@@ -497,7 +497,7 @@ def test_resume_after_kill_matches_uninterrupted_run(shared_runs, tmp_path):
 #: after that iteration's CSV rows are on disk: a kill -9 at a chosen instant instead of a random one
 KILLER = """
 import os, signal, sys
-import copier_run.checkpoint as ckpt
+import copier_run.control.checkpoint as ckpt
 _save = ckpt.save
 def save(root, iteration, *args, **kwargs):
     if iteration == int(os.environ["COPIER_TEST_KILL_AT"]):
@@ -654,7 +654,7 @@ def test_method_end_to_end(method_runs, env, method):
         assert meta["versions"].get("mujoco")
 
     # the policies in the final checkpoint
-    from copier_run.learners.pg import VPG
+    from copier_run.control.learners.pg import VPG
 
     ckpts = sorted(stem.with_suffix(".ckpt").glob("iter_*"))
     assert [c.name for c in ckpts] == [f"iter_{n:06d}"], "one complete, final checkpoint expected"
@@ -693,7 +693,7 @@ def test_three_views(feature_runs):
     assert all(math.isfinite(fnum(row["kl"])) for row in rows)
     assert {int(row["timesteps"]) for row in rows if int(row["iteration"]) == n} == {n * BATCH}
     assert int(rows[-1]["total_timesteps"]) == 3 * n * BATCH
-    from copier_run.learners.pg import VPG
+    from copier_run.control.learners.pg import VPG
 
     (ckpt,) = (r.res / "acrobot" / "thirds" / "copier" / "seed_0.ckpt").glob("iter_*")
     for name in "ABC":
@@ -714,7 +714,7 @@ def test_mixed_learners(feature_runs):
     assert "baseline" in data["B"] and "clip_range" not in data["B"], "view B was not trained by pg"
     from stable_baselines3 import PPO
 
-    from copier_run.learners.pg import VPG
+    from copier_run.control.learners.pg import VPG
 
     ppo = PPO.load(ckpt / "A.zip", device="cpu")
     assert ppo.n_epochs == 10 and ppo.num_timesteps == T // 2

@@ -142,7 +142,7 @@ def mapped(pid: int, library: str) -> bool:
 
 
 #: (signal, a shared library whose mapping marks the moment): yaml's C extension loads while
-#: copier_run.cli imports Hydra and OmegaConf; libtorch while the pre-check imports the planner
+#: copier_run.cli imports Hydra and OmegaConf; libtorch while the CLI imports the family's runner (families.runner)
 EARLY = [(signal.SIGINT, "yaml/_yaml."), (signal.SIGINT, "libtorch_cpu"), (signal.SIGTERM, "libtorch_cpu")]
 
 

@@ -155,9 +155,9 @@ class _Stop(Exception):
 def test_committed_run_reproduces_its_first_iterations(name, tmp_path, monkeypatch):
     from omegaconf import OmegaConf
 
-    from copier_run import checkpoint, runner
+    from copier_run.control import checkpoint, runner
     from copier_run.config import RunConfig
-    from copier_run.plan import make_plan
+    from copier_run.families import make_plan
     from copier_run.records import read_rows
 
     stem, n = RERUN[name], N_RERUN

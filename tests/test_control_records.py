@@ -17,11 +17,12 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
-from copier_run import records, runner
+from copier_run import records
+from copier_run.control import runner
 from copier_run.cli import CONFIGS
 from copier_run.errors import ConfigError, DamagedError
 from copier_run.interrupt import Interrupted
-from copier_run.plan import make_plan
+from copier_run.families import make_plan
 from test_cli import TINY, Result, assert_one_line_naming, read_rows, run_entry, snapshot, without_wall
 
 #: TINY (4096 steps, batch 64 x 4 = 256 per view and iteration, two views: 2048 / 256 = 8

@@ -9,11 +9,11 @@ import torch as th
 from omegaconf import OmegaConf
 
 from copier_run.config import LearnerConfig
-from copier_run.diagnostics import agreement_counts, entropy, greedy_actions, mean_kl, theorem2_bound
-from copier_run.exchange import Side
-from copier_run.learners import build
-from copier_run.learners.aux import dist_params
-from copier_run.views import View, ViewInput
+from copier_run.control.diagnostics import agreement_counts, entropy, greedy_actions, mean_kl, theorem2_bound
+from copier_run.control.exchange import Side
+from copier_run.control.learners import build
+from copier_run.control.learners.aux import dist_params
+from copier_run.control.views import View, ViewInput
 
 th.set_num_threads(1)
 

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from copier_run.envs import _time_limit, check_env_id, get_state, make_envs, set_state
+from copier_run.control.envs import _time_limit, check_env_id, get_state, make_envs, set_state
 from copier_run.errors import ConfigError
 
 ENV_IDS = ["Acrobot-v1", "Hopper-v5"]

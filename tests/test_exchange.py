@@ -6,13 +6,13 @@ import pytest
 import torch as th
 from omegaconf import OmegaConf
 
-from copier_run import exchange
+from copier_run.control import exchange
 from copier_run.config import LearnerConfig
-from copier_run.exchange import Side, interactive, sampled_return, teacher, trajectory
-from copier_run.learners import build
-from copier_run.learners.aux import dist_params
-from copier_run.rollout import Rollout
-from copier_run.views import ViewInput, make_views
+from copier_run.control.exchange import Side, interactive, sampled_return, teacher, trajectory
+from copier_run.control.learners import build
+from copier_run.control.learners.aux import dist_params
+from copier_run.control.rollout import Rollout
+from copier_run.control.views import ViewInput, make_views
 
 th.set_num_threads(1)
 

@@ -298,14 +298,14 @@ def test_view_split_index_lists_and_a_named_rule(section1):
     halves gives the sizes the page says (hand values for n = 4, 5, 6); both runs completed with
     two-input policies, in folders named by the split; the repository's own views are unchanged."""
     folder = section1.folder
-    code = ("import json; from copier_run.views import SPLITS, split_indices; "
+    code = ("import json; from copier_run.control.views import SPLITS, split_indices; "
             "print(json.dumps(['halves' in SPLITS, [split_indices('halves', n) for n in (4, 5, 6)]]))")
     env = child_env()
     env["PYTHONPATH"] = str(folder)
     p = subprocess.run([sys.executable, "-c", code], cwd=folder, capture_output=True, text=True, env=env, timeout=TIMEOUT)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout) == [True, [[[0, 1], [2, 3]], [[0, 1], [2, 3, 4]], [[0, 1, 2], [3, 4, 5]]]]
-    from copier_run.views import SPLITS
+    from copier_run.control.views import SPLITS
 
     assert "halves" not in SPLITS  # the edits went to the copy only
 
@@ -413,13 +413,13 @@ def test_toy_round_by_hand(toy):
 def test_register_family_refuses_a_name_in_use(toy):
     """register_family cannot replace a family (mvc, the control family) or another planner of a
     registered one; it refuses before it changes anything."""
-    from copier_run import config, plan
+    from copier_run import config, families
 
-    before = (dict(config.ENV_SCHEMAS), dict(config.FAMILY_KEYS), dict(plan.FAMILIES))
+    before = (dict(config.ENV_SCHEMAS), dict(config.FAMILY_KEYS), dict(families.FAMILIES))
     for name in ("mvc", "control"):
         with pytest.raises(ValueError, match=f"env family '{name}' is already defined"):
-            plan.register_family(name, toy.ToyEnvConfig, toy.make_toy_plan)
-    assert (config.ENV_SCHEMAS, config.FAMILY_KEYS, plan.FAMILIES) == before
+            families.register_family(name, toy.ToyEnvConfig, toy.make_toy_plan)
+    assert (config.ENV_SCHEMAS, config.FAMILY_KEYS, families.FAMILIES) == before
 
 
 def test_toy_family_run_picks_the_better_view_per_instance(section4, toy):

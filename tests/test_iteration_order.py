@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from hydra import compose, initialize_config_dir
 
-from copier_run import runner
+from copier_run.control import runner
 from copier_run.cli import CONFIGS
-from copier_run.plan import make_plan
+from copier_run.families import make_plan
 
 
 def test_diagnostics_see_the_updated_policies(tmp_path, monkeypatch):

@@ -191,3 +191,47 @@ def test_gurobi_at_the_same_node_budget_gives_checked_covers(tmp_path, mvc_run):
         label = json.loads(next(data.rglob(f"{row['graph']}.label.json")).read_text())
         if label["gap"] == 0:  # SCIP proved this optimum: nothing can be smaller
             assert float(row["objective"]) >= label["objective"]
+
+
+def test_a_baseline_rerun_ignores_learner_settings_a_learned_run_does_not(mvc_run, tmp_path):
+    """A baseline reads no learner, so a changed ilp_learner finds its run complete (nothing is
+    written); a changed env key, or a learner key of a learned method, is refused in one line
+    naming the key, with the files left as they were."""
+    import shutil
+
+    r, _, data = mvc_run
+    shutil.copytree(r.res, tmp_path / "res")
+    args = [*TINY_MVC, f"env.data_dir={data.parent.parent}"]
+    ok(run_cli(tmp_path, *args, "method=greedy"))
+    res = tmp_path / "res"
+    before = {p: p.read_bytes() for p in res.rglob("*") if p.is_file() and p.suffix != ".lock"}
+    loud = [a for a in args if a != "quiet=true"]
+    again = ok(run_cli(tmp_path, *loud, "method=greedy", "ilp_learner.epochs=7", "graph_learner.learning_rate=0.5"))
+    assert "complete:" in again.stdout and "greedy/seed_0.csv already holds this run" in again.stdout, again.describe()
+    for extra, method, key in (("env.node_budget=77", "greedy", "env.node_budget"),
+                               ("ilp_learner.epochs=7", "copier", "ilp_learner.epochs")):
+        bad = run_cli(tmp_path, *args, f"method={method}", extra)
+        assert bad.returncode == 2 and "Traceback" not in bad.output, bad.describe()
+        line = bad.stderr.strip()
+        assert "\n" not in line and "holds a run of a different config" in line and f"{key} (" in line, line
+    after = {p: p.read_bytes() for p in res.rglob("*") if p.is_file() and p.suffix != ".lock"}
+    assert after == before
+
+
+def test_comparable_drops_only_the_learners_of_views_the_method_does_not_train():
+    """Hand-made family: views a and b; 'both' trains a and b, 'only_b' trains b, 'base' none. The
+    expected key sets are written out here."""
+    from types import SimpleNamespace
+
+    from copier_run.combinatorial.experiment import comparable
+
+    methods = {"both": (("a", "b"), "cotrain"), "only_b": (("b",), "self"), "base": ((), "none")}
+    resolved = {"env": {"x": 1}, "a_learner": {"h": 1}, "b_learner": {"h": 2}, "method": None,
+                "overwrite": True, "quiet": False, "results_dir": "r", "seed": 0}
+    expected = {"both": {"env", "a_learner", "b_learner", "method", "seed"},
+                "only_b": {"env", "b_learner", "method", "seed"},
+                "base": {"env", "method", "seed"}}
+    for name, keys in expected.items():
+        plan = SimpleNamespace(problem=SimpleNamespace(methods=methods),
+                               cfg=SimpleNamespace(method=SimpleNamespace(value=name)))
+        assert set(comparable(plan, {**resolved, "method": name})) == keys, name

@@ -7,11 +7,11 @@ import torch as th
 from omegaconf import OmegaConf
 
 from copier_run.config import LearnerConfig
-from copier_run.envs import make_envs
-from copier_run.learners import build
-from copier_run.learners.aux import dist_params
-from copier_run.rollout import Collector, NumpyActor, evaluate, to_buffer
-from copier_run.views import View, ViewInput
+from copier_run.control.envs import make_envs
+from copier_run.control.learners import build
+from copier_run.control.learners.aux import dist_params
+from copier_run.control.rollout import Collector, NumpyActor, evaluate, to_buffer
+from copier_run.control.views import View, ViewInput
 
 th.set_num_threads(1)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from copier_run.errors import ConfigError
-from copier_run.views import MaskInput, UnionInput, View, ViewInput, make_views, split_indices
+from copier_run.control.views import MaskInput, UnionInput, View, ViewInput, make_views, split_indices
 
 NONE = {"a": None, "b": None, "c": None, "d": None}
 

@@ -1,2 +1,2 @@
-# Each view keeps the coordinates the split leaves it (see copier_run/views.py).
+# Each view keeps the coordinates the split leaves it (see copier_run/control/views.py).
 split: default

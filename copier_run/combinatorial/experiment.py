@@ -47,7 +47,7 @@ from copier_run.config import RUNTIME_KEYS
 from copier_run.errors import ConfigError, DamagedError, RunError
 from copier_run.interrupt import Interrupted, Signals
 from copier_run.records import _atomic_write, diff_configs, metadata_dict, write_json, write_text
-from copier_run.runlock import RunLock, RunLocked
+from copier_run.lifecycle import run_once
 
 MARKER = "COMPLETE"
 
@@ -224,8 +224,20 @@ def final_of(name: str, per: list[Result]) -> Result | None:
 # ---------------------------------------------------------------------------------------- the run
 
 
+def comparable(plan: CombPlan, resolved: dict) -> dict:
+    """What a rerun compares to tell this run from another in its folder: the resolved config without
+    the keys that only change how a run is reported or stored, and without the learner settings of the
+    views the method does not train (a baseline is the same run whatever ``milp_learner`` says, so a
+    change of a learned view's settings does not make the solver's runs "different")."""
+    trained = set(plan.problem.methods[plan.cfg.method.value][0])
+    views = {v for names, _ in plan.problem.methods.values() for v in names}
+    skip = set(RUNTIME_KEYS) | {f"{v}_learner" for v in views - trained}
+    return {k: v for k, v in resolved.items() if k not in skip}
+
+
 def run(plan: CombPlan, multirun: bool = False) -> str:
-    """Train (or resume, or skip) the run of ``plan``: one process per run (``seed_<n>.lock``)."""
+    """Train (or resume, or skip) the run of ``plan`` (:func:`copier_run.lifecycle.run_once`: one
+    process per run, ``seed_<n>.lock``; refusals before any write)."""
     cfg = plan.cfg
     stem = plan.stem
     meta_path, cfg_path, csv_path = stem.with_suffix(".json"), stem.with_suffix(".yaml"), stem.with_suffix(".csv")
@@ -233,41 +245,28 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
         return label_all(plan)
     resolved = OmegaConf.to_container(cfg, resolve=True, enum_to_str=True)
     resolved.pop("lam", None)  # the control families' weight (refused here): no part of this run's record
-    comparable = {k: v for k, v in resolved.items() if k not in RUNTIME_KEYS}
-    lock = RunLock(stem.with_suffix(".lock"))
-    holder = lock.held_elsewhere()
-    if holder:
-        if multirun:
-            print(f"in use: {stem} is held by {holder}; skipping")
-            return "busy"
-        raise RunError(f"{stem.parent} is in use: {stem.name} is held by {holder}; wait for it or stop it")
-    if cfg_path.exists() and not cfg.overwrite:
+
+    def judge(locked: bool) -> tuple[None, str | None]:
+        if not cfg_path.exists() or cfg.overwrite:
+            return None, None
         old = OmegaConf.to_container(OmegaConf.load(cfg_path))
-        diffs = diff_configs({k: v for k, v in old.items() if k not in RUNTIME_KEYS}, comparable)
+        diffs = diff_configs(comparable(plan, old), comparable(plan, resolved))
         if diffs:
             raise ConfigError("results_dir", cfg.results_dir, f"{csv_path} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir")
-        complete = _status(meta_path) == "complete"
-    else:
-        complete = False
-    try:
-        lock.acquire()
-    except RunLocked as exc:
-        raise RunError(f"{stem.parent} is in use: {stem.name} is held by {exc.holder}") from None
-    except OSError as exc:
-        raise ConfigError("results_dir", cfg.results_dir, f"cannot write {stem.parent}: {exc.strerror}") from None
-    try:
-        if complete and finished(plan, meta_path):
-            if not cfg.quiet:
-                print(f"complete: {csv_path} already holds this run; skipping")
-            return "complete"
+        # a run recorded complete is checked (and a damaged CSV repaired) only under the lock
+        if locked and _status(meta_path) == "complete" and finished(plan, meta_path):
+            return None, f"complete: {csv_path} already holds this run; skipping"
+        return None, None
+
+    def start(_) -> str:
         if cfg.overwrite:
             for s in (".csv", ".yaml", ".json"):
                 stem.with_suffix(s).unlink(missing_ok=True)
             for s in (".solutions", ".models"):
                 shutil.rmtree(stem.with_suffix(s), ignore_errors=True)
         return train(plan, csv_path, cfg_path, meta_path, resolved)
-    finally:
-        lock.release()
+
+    return run_once(stem, cfg.results_dir, judge, start, multirun=multirun, quiet=cfg.quiet)
 
 
 LABELLED_SPLITS = ("labelled", "validation", "test")

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import torch as th
 
-from copier_run.learners.aux import dist_params, kl
+from copier_run.control.learners.aux import dist_params, kl
 
 
 def mean_kl(me, partners, full: np.ndarray) -> float:

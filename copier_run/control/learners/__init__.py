@@ -56,7 +56,7 @@ def check(cfg, key: str) -> None:
 
 def __getattr__(name: str):
     if name in _LAZY:
-        from copier_run.learners import sb3
+        from copier_run.control.learners import sb3
 
         return getattr(sb3, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

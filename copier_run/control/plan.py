@@ -1,4 +1,4 @@
-"""From a composed config to a checked plan: views, learners per policy, budgets, result paths.
+"""From a composed control config to a checked plan: views, learners per policy, budgets, result paths.
 
 Everything that can be wrong with a config is found here, before anything is built or written;
 each problem is a :class:`ConfigError` naming the key and the value.
@@ -8,20 +8,17 @@ from __future__ import annotations
 
 import functools
 import json
-import math
-import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import gymnasium as gym
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from copier_run import learners
-from copier_run.envs import check_env_id
+from copier_run.control import learners
+from copier_run.control.envs import check_env_id
+from copier_run.checks import SHARED_INT_RANGES, check_finite, check_range, check_results_dir
 from copier_run.errors import ConfigError
 from copier_run.records import RunPaths
-from copier_run.config import ENV_SCHEMAS, FAMILY_KEYS, Family, family_of, unknown_keys
-from copier_run.views import SPLITS, View, make_views
+from copier_run.control.views import SPLITS, View, make_views
 
 CONTROL_METHODS = ("copier", "single", "union", "full")
 #: results folder names of the paper's environments; any other id is used as it is
@@ -66,42 +63,12 @@ def _learner_for(cfg: DictConfig, view_name: str) -> tuple[str, DictConfig]:
 
 #: the sane range of every integer key: beyond it a value is a typo, or overflows on the way
 INT_RANGES = {
-    "seed": (0, 2**31 - 1),
+    **SHARED_INT_RANGES,
     "total_timesteps": (1, 10**12),
     "eval_episodes": (1, 100_000),
     "eval_every": (1, 10**6),
     "checkpoint_every": (1, 10**6),
-    "torch_threads": (1, 1024),
 }
-
-
-def check_range(key: str, value, lo, hi) -> None:
-    if not lo <= value <= hi:
-        raise ConfigError(key, value, f"must lie in [{lo}, {hi}]")
-
-
-def check_finite(key: str, value, lo: float | None = None, hi: float | None = None, open_lo: bool = False) -> None:
-    """A finite float, optionally in [lo, hi] (or (lo, hi] with ``open_lo``)."""
-    if not math.isfinite(value):
-        raise ConfigError(key, value, "must be a finite number")
-    if lo is not None and (value < lo or (open_lo and value == lo)):
-        raise ConfigError(key, value, f"must be {'>' if open_lo else '>='} {lo}")
-    if hi is not None and value > hi:
-        raise ConfigError(key, value, f"must be <= {hi}")
-
-
-def check_results_dir(results_dir: str) -> None:
-    """The results folder must be a folder we can create and write, found before anything is written."""
-    if not str(results_dir).strip():
-        raise ConfigError("results_dir", repr(results_dir), "is empty: name a folder, e.g. results_dir=results/runs")
-    path = Path(results_dir).absolute()
-    for parent in (path, *path.parents):
-        if parent.exists():
-            if not parent.is_dir():
-                raise ConfigError("results_dir", results_dir, f"{parent} exists and is not a folder")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise ConfigError("results_dir", results_dir, f"{parent} is not writable")
-            break
 
 
 def explicit_learner_keys(overrides: list[str]) -> set[str]:
@@ -125,83 +92,10 @@ def env_spaces(env_id: str, kwargs_json: str) -> tuple[gym.spaces.Box, gym.Space
     return spaces
 
 
-def check_family_keys(cfg: DictConfig, overrides) -> None:
-    """A key or group of another experiment family, given on the command line, is refused."""
-    fam = family_of(cfg)
-    env_choice = next((o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0] == "env"), None)
-    here = f"env={env_choice}" if env_choice else f"the {fam} family"
-    for o in overrides:
-        key = o.split("=", 1)[0].lstrip("+~")
-        if fam != Family.control.value and key in ("exchange", "exchange.mode"):
-            # the combinatorial code never reads the exchange mode (the default config has one; only a
-            # choice on the command line is refused): say what does what it asks
-            raise ConfigError(key, o.split("=", 1)[1] if "=" in o else None,
-                              f"does not apply to {here}: method=copier always exchanges solutions; "
-                              "method=single trains the views without exchange, and exchange.to=worse|both "
-                              "chooses who is taught")
-        mine = FAMILY_KEYS[fam]
-        for other, keys in FAMILY_KEYS.items():
-            if other == fam or any(key == k or key.startswith(k + ".") for k in mine):
-                continue  # exchange.to belongs to both combinatorial families
-            if any(key == k or key.startswith(k + ".") for k in keys):
-                raise ConfigError(key, o.split("=", 1)[1] if "=" in o else None,
-                                  f"does not apply to {here} (it belongs to the {other} family)")
-    for other in (Family.mvc.value, Family.path_planning.value):  # groups an env file selects stay unset elsewhere
-        for key in FAMILY_KEYS[other]:
-            if fam != other and "." not in key and cfg.get(key) is not None:
-                raise ConfigError(key, None, f"does not apply to {here} (it belongs to the {other} family)")
-
-
-#: combinatorial families registered from outside the package: env.family -> planner(cfg) -> CombPlan
-FAMILIES: dict = {}
-
-
-def register_family(name: str, schema: type, planner, keys: tuple[str, ...] = ("exchange.to",)) -> None:
-    """Make a combinatorial family known to ``copier-run`` from the user's own module.
-
-    Why this hook exists: without it, a family needs edits inside the package (config.py: its schema,
-    ``Family``, ``ENV_SCHEMAS``, ``FAMILY_KEYS``, ``register()``; this module's dispatch below), which
-    users running co-training on their own problems should not have to make (docs/extending.md,
-    "A new combinatorial family"). It adds the
-    same entries that mvc and path_planning have: ``schema`` (a dataclass whose ``family`` field
-    defaults to ``name``) as ``schema/env/<name>``, so that an env file types itself with
-    ``/schema/env@_here_: <name>``; ``keys``, the top-level keys only this family accepts; and
-    ``planner(cfg)``, which checks the composed config and returns its
-    :class:`~copier_run.combinatorial.experiment.CombPlan`. Call it in the process that composes the
-    config, before ``copier_run.cli.entry()`` runs.
-    """
-    from hydra.core.config_store import ConfigStore
-
-    if name in ENV_SCHEMAS and FAMILIES.get(name) is not planner:
-        raise ValueError(f"env family {name!r} is already defined")
-    ENV_SCHEMAS[name] = schema
-    FAMILY_KEYS[name] = tuple(keys)
-    ConfigStore.instance().store(group="schema/env", name=name, node=schema)
-    FAMILIES[name] = planner
-
-
-def make_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
-    """Check ``cfg`` and plan its run; ``overrides`` are the command line's (for precedence)."""
+def make_control_plan(cfg: DictConfig, overrides: list[str] = ()) -> Plan:
+    """Check a control config (the keys every family shares are checked already:
+    :func:`copier_run.families.make_plan`) and plan its run."""
     method = cfg.method.value
-    unknown = unknown_keys(cfg)
-    if unknown:
-        raise ConfigError(unknown[0], OmegaConf.select(cfg, unknown[0]), "no such key in the config (with or without +)")
-    check_family_keys(cfg, overrides)
-    for key in ("seed", "torch_threads"):
-        check_range(key, cfg[key], *INT_RANGES[key])
-    if family_of(cfg) in FAMILIES:  # a family registered with register_family
-        check_results_dir(cfg.results_dir)
-        return FAMILIES[family_of(cfg)](cfg)
-    if family_of(cfg) == Family.mvc.value:
-        check_results_dir(cfg.results_dir)
-        from copier_run.combinatorial.mvc_run import make_mvc_plan
-
-        return make_mvc_plan(cfg)
-    if family_of(cfg) == Family.path_planning.value:
-        check_results_dir(cfg.results_dir)
-        from copier_run.combinatorial.path_run import make_path_plan
-
-        return make_path_plan(cfg)
     if method not in CONTROL_METHODS:
         raise ConfigError("method", method, f"does not apply to a control env; choose one of {', '.join(CONTROL_METHODS)}")
     for key, (lo, hi) in INT_RANGES.items():

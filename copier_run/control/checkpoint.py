@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch as th
 
-from copier_run import envs as envlib
+from copier_run.control import envs as envlib
 from copier_run.errors import DamagedError
-from copier_run.learners.aux import AuxOptimizer
+from copier_run.control.learners.aux import AuxOptimizer
 
 MARKER = "COMPLETE"
 

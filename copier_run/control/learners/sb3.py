@@ -17,9 +17,9 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from copier_run.learners import ACTIVATION_NAMES, ALGO_NAMES
-from copier_run.learners.aux import AuxiliaryLoss, attach
-from copier_run.learners.pg import VPG
+from copier_run.control.learners import ACTIVATION_NAMES, ALGO_NAMES
+from copier_run.control.learners.aux import AuxiliaryLoss, attach
+from copier_run.control.learners.pg import VPG
 
 ALGOS: dict[str, type[OnPolicyAlgorithm]] = {"pg": VPG, "ppo": PPO, "a2c": A2C}
 ACTIVATIONS = {"tanh": th.nn.Tanh, "relu": th.nn.ReLU}

@@ -21,16 +21,16 @@ import numpy as np
 import torch as th
 from omegaconf import OmegaConf, open_dict
 
-from copier_run import checkpoint, diagnostics, exchange, learners, tblog
-from copier_run.envs import make_envs
+from copier_run.control import checkpoint, diagnostics, exchange, learners, tblog
+from copier_run.control.envs import make_envs
 from copier_run.errors import ConfigError, DamagedError, RunError
 from copier_run.interrupt import Interrupted, Signals
-from copier_run.plan import Plan, PolicySpec
+from copier_run.control.plan import Plan, PolicySpec
 from copier_run.config import ENV_SCHEMAS, RUNTIME_KEYS, RunConfig, family_of
 from copier_run.records import CsvCheck, CsvLog, check_csv, diff_configs, metadata_dict, truncate, write_json, write_text
-from copier_run.runlock import RunLock, RunLocked
-from copier_run.rollout import Collector, NumpyActor, evaluate, to_buffer
-from copier_run.views import MaskInput, UnionInput, View, ViewInput
+from copier_run.lifecycle import run_once
+from copier_run.control.rollout import Collector, NumpyActor, evaluate, to_buffer
+from copier_run.control.views import MaskInput, UnionInput, View, ViewInput
 
 EVAL_SEED = 1_000_000  # evaluation episodes use seeds disjoint from training envs
 
@@ -266,43 +266,18 @@ def apply(plan: Plan, d: Decision) -> None:
         truncate(p.csv, d.keep, len(row_labels(plan)))
 
 
-def busy(plan: Plan, holder: str, multirun: bool) -> str:
-    folder = plan.paths.csv.parent
-    if multirun:  # a re-launched sweep leaves runs in progress to their process
-        if not plan.cfg.quiet:
-            print(f"in use: {folder}/{plan.paths.csv.stem} is held by {holder}; skipping")
-        return "busy"
-    raise RunError(f"{folder} is in use: {plan.paths.csv.stem} is held by {holder}; wait for it or stop it")
-
-
 def run(plan: Plan, multirun: bool = False) -> str:
-    """Train (or resume, or skip) the run described by ``plan``; returns what happened.
+    """Train (or resume, or skip) the run described by ``plan``; returns what happened
+    (:func:`copier_run.lifecycle.run_once`: one process per run, refusals before any write)."""
+    p = plan.paths
 
-    Only one process runs a given run: the lock on ``seed_<n>.lock`` is taken before anything is
-    written; a second process gets a RunError (or, inside a multirun, skips the run).
-    """
-    lock = RunLock(plan.paths.lock)
-    holder = lock.held_elsewhere()
-    if holder:
-        return busy(plan, holder, multirun)
-    decision = inspect(plan)  # refusals happen here, before anything is written
-    if decision.kind == "complete":
-        if not plan.cfg.quiet:
-            print(f"complete: {plan.paths.csv} already has all {plan.iterations} iterations; skipping")
-        return "complete"
-    try:
-        lock.acquire()
-    except RunLocked as exc:
-        return busy(plan, exc.holder, multirun)
-    except OSError as exc:
-        raise ConfigError("results_dir", plan.cfg.results_dir, f"cannot write {plan.paths.lock.parent}: {exc.strerror}") from None
-    try:
-        decision = inspect(plan)  # again, now that no one else can change the files
-        if decision.kind == "complete":
-            return "complete"
-        return train(plan, decision)
-    finally:
-        lock.release()
+    def judge(locked: bool) -> tuple[Decision, str | None]:
+        d = inspect(plan)
+        done = f"complete: {p.csv} already has all {plan.iterations} iterations; skipping" if d.kind == "complete" else None
+        return d, done
+
+    return run_once(p.csv.with_suffix(""), plan.cfg.results_dir, judge, lambda d: train(plan, d),
+                    multirun=multirun, quiet=plan.cfg.quiet)
 
 
 class WriteFailed(RunError):

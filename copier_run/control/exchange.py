@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch as th
 
-from copier_run.learners import Learner
-from copier_run.learners.aux import Targets, dist_params
-from copier_run.rollout import Rollout
+from copier_run.control.learners import Learner
+from copier_run.control.learners.aux import Targets, dist_params
+from copier_run.control.rollout import Rollout
 
 
 @dataclass
