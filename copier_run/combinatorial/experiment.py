@@ -269,6 +269,14 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
     return run_once(stem, cfg.results_dir, judge, start, multirun=multirun, quiet=cfg.quiet)
 
 
+def stopped(caught: BaseException, where: str, then: str) -> Interrupted:
+    """The Interrupted a signal becomes, saying where the run stopped and what the same command does
+    next (a KeyboardInterrupt comes from a labelling worker, which SIGINT reaches first)."""
+    exc = caught if isinstance(caught, Interrupted) else Interrupted(signal.SIGINT)
+    exc.where, exc.then = where, then
+    return exc
+
+
 LABELLED_SPLITS = ("labelled", "validation", "test")
 
 
@@ -287,10 +295,8 @@ def label_all(plan: CombPlan) -> str:
             with shared_data(plan.data):
                 sets = problem.instances(plan)
                 made = {s: problem.labels(plan, s, sets[s]) for s in LABELLED_SPLITS if sets[s]}
-        except (Interrupted, KeyboardInterrupt) as caught:  # KeyboardInterrupt: from a labelling worker
-            exc = caught if isinstance(caught, Interrupted) else Interrupted(signal.SIGINT)
-            exc.where, exc.then = "while the instances are labelled", "resume (the labels already written are kept)"
-            raise exc from None
+        except (Interrupted, KeyboardInterrupt) as caught:
+            raise stopped(caught, "while the instances are labelled", "resume (the labels already written are kept)") from None
     counts = ", ".join(f"{s} {len(made[s])} of {len(sets[s])}" for s in made)
     say(f"labels ready in {plan.data} ({counts}; {time.perf_counter() - tick:.0f} s)")
     return "done"
@@ -386,9 +392,8 @@ def train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, resol
     with Signals() as signals:
         try:
             return _train(plan, csv_path, cfg_path, meta_path, resolved, signals, at)
-        except (Interrupted, KeyboardInterrupt) as caught:  # KeyboardInterrupt: from a labelling worker
-            exc = caught if isinstance(caught, Interrupted) else Interrupted(signal.SIGINT)
-            exc.where, exc.then = at.where, at.then
+        except (Interrupted, KeyboardInterrupt) as caught:
+            exc = stopped(caught, at.where, at.then)
             with signals.critical():  # a second signal waits: this record is written whole
                 at.mark(status="interrupted", interrupted=datetime.now(timezone.utc).isoformat(), signal=exc.name,
                         where=at.where)
