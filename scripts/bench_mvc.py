@@ -17,7 +17,8 @@
    100-200 graph view (``--graph-model``, the view's saved learner) on ER graphs of 1000 and 2000
    vertices with the training scale's mean degree (p = 0.15 x 149 / (n - 1)) and on one of 1000 vertices
    at p = 0.15, against greedy max-degree and a time-limited SCIP (``--scip-seconds`` CPU s; gap = SCIP's
-   proved gap). Every cover is checked.
+   proved gap); also the faster variant that adds the best ``TOP_FRACTIONS`` share of the candidates per
+   forward (not the trained policy: s2v.greedy_order). Every cover is checked.
 """
 
 from __future__ import annotations
@@ -165,6 +166,10 @@ def write(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
+#: the shares of the candidates the fast variant adds per forward (fixed here, not tuned: all are reported)
+TOP_FRACTIONS = (0.005, 0.01, 0.02, 0.05)
+
+
 def large_graphs(a) -> int:
     """Part 3: the trained graph view on graphs 5 to 20 times its training size."""
     learner = th.load(a.graph_model, weights_only=False)["learner"]  # GraphView.save's file
@@ -182,6 +187,10 @@ def large_graphs(a) -> int:
         tick = time.perf_counter()
         order = learner.greedy_cover(G)
         row("graph view (S2V-DQN)", order, time.perf_counter() - tick)
+        for f in TOP_FRACTIONS:  # not the trained policy: several vertices per forward (s2v.greedy_order)
+            tick = time.perf_counter()
+            order = learner.greedy_cover(G, top_fraction=f)
+            row(f"graph view, top {100 * f:g} % per forward", order, time.perf_counter() - tick)
         tick = time.perf_counter()
         greedy = mvc_run.greedy_max_degree(G)
         row("greedy max-degree", greedy, time.perf_counter() - tick)

@@ -217,6 +217,33 @@ def test_the_single_graph_greedy_path_takes_the_batched_rollouts_actions():
             assert greedy_cover(net, G, scale) == expected
 
 
+def test_top_fraction_adds_the_best_candidates_of_each_forward_and_never_a_redundant_one():
+    """greedy_cover(top_fraction=f): each forward adds its ceil(f x candidates) best candidates in the order of
+    their Q-values, skipping a vertex whose uncovered edges the earlier ones of that forward cover. Checked here
+    by walking each returned order over the graph itself: a valid cover, every vertex covers an edge still
+    uncovered when it is added, and fewer forwards than vertices; a fraction below one candidate is the
+    one-vertex policy, and one edge with f = 1 is one vertex (its other end is left: nothing left to cover)."""
+    torch.manual_seed(0)
+    net = S2VNet(embed_dim=16, rounds=3, reg_hidden=8)
+    calls = []
+    net.register_forward_hook(lambda mod, inp, out: calls.append(out.shape[0]))
+    for n, p in ((60, 0.15), (150, 0.1)):
+        G = nx.erdos_renyi_graph(n, p, seed=n)
+        for f in (0.05, 0.3, 1.0):
+            calls.clear()
+            order = greedy_cover(net, G, top_fraction=f)
+            assert covers_every_edge(G, set(order)) and len(order) == len(set(order))
+            added = set()
+            for v in order:
+                assert any(u not in added for u in G.neighbors(v)), (f, v)  # an edge of v still uncovered
+                added.add(v)
+            assert len(calls) < len(order)
+            first = sum(1 for v in G if G.degree(v) > 0)
+            assert len(order) == 0 or calls[0] == first
+        assert greedy_cover(net, G, top_fraction=0.5 / n) == greedy_cover(net, G)
+    assert len(greedy_cover(net, nx.Graph([(3, 4)]), top_fraction=1.0)) == 1
+
+
 def test_one_forward_per_added_vertex():
     torch.manual_seed(0)
     net = S2VNet()

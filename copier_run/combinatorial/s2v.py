@@ -50,6 +50,7 @@ candidate, so a call never leaves the policy worse on validation.
 from __future__ import annotations
 
 import copy
+import math
 import warnings
 from collections import deque
 from dataclasses import asdict, dataclass, replace
@@ -406,27 +407,50 @@ def _residual_batch(inst: GraphInstance, added: int) -> tuple[Batch, np.ndarray]
 
 
 @torch.inference_mode()
-def greedy_order(net: S2VNet, inst: GraphInstance) -> np.ndarray:
+def greedy_order(net: S2VNet, inst: GraphInstance, top_fraction: float = 0.0) -> np.ndarray:
     """The greedy episode on one instance: ``rollout(net, [inst])[0]`` (the same actions; a test checks it), in
-    about two thirds of its time, which is what the view's solves and model selection's scores spend."""
+    about two thirds of its time, which is what the view's solves and model selection's scores spend.
+
+    ``top_fraction`` > 0 is not the trained policy but a faster one for graphs much larger than the training
+    scale (S2V-DQN's embeddings change little when one vertex of a large graph is covered): each forward adds
+    its ``ceil(top_fraction x candidates)`` best candidates in the order of their Q-values, skipping one whose
+    uncovered edges the vertices added before it in that forward already cover. 0 adds one vertex per forward.
+    """
     order: list[int] = []
     while len(inst.src):
         b, cand = _residual_batch(inst, len(order))
-        a = int(cand[int(net(b).argmax())])  # the first maximum, as padded(...).argmax: cand is ascending
-        order.append(a)
-        keep = (inst.src != a) & (inst.dst != a)
+        q = net(b)
+        k = math.ceil(top_fraction * len(cand)) if top_fraction > 0 else 1
+        if k <= 1:
+            picks = [int(cand[int(q.argmax())])]  # the first maximum, as padded(...).argmax: cand is ascending
+        else:
+            picks, taken = [], np.zeros(inst.n, dtype=bool)
+            for r in np.argsort(-q.numpy(), kind="stable")[:k]:  # ties: the lower vertex first, as argmax
+                v = int(cand[r])
+                lo, hi = np.searchsorted(inst.dst, [v, v + 1])  # v's uncovered edges (dst-sorted; symmetric)
+                if not taken[inst.src[lo:hi]].all():
+                    picks.append(v)
+                    taken[v] = True
+        order.extend(picks)
+        if len(picks) == 1:
+            keep = (inst.src != picks[0]) & (inst.dst != picks[0])
+        else:
+            gone = np.zeros(inst.n, dtype=bool)
+            gone[picks] = True
+            keep = ~(gone[inst.src] | gone[inst.dst])
         inst = replace(inst, src=inst.src[keep], dst=inst.dst[keep])
     return np.array(order, dtype=np.int64)
 
 
-def greedy_cover(net: S2VNet, G: nx.Graph, msg_scale: str = "mean_degree") -> list[int]:
+def greedy_cover(net: S2VNet, G: nx.Graph, msg_scale: str = "mean_degree", top_fraction: float = 0.0) -> list[int]:
     """Greedy policy: add argmax_v Q(s, v) over the candidates until every edge is covered.
 
-    One forward pass per added vertex over the residual graph's candidates.  Returns the added vertex labels in
-    order (the cover is their set; empty for a graph without edges).  ``msg_scale`` must match the net's training.
+    One forward pass per added vertex over the residual graph's candidates (``top_fraction``: see
+    :func:`greedy_order`).  Returns the added vertex labels in order (the cover is their set; empty for a graph
+    without edges).  ``msg_scale`` must match the net's training.
     """
     inst = prepare(G, msg_scale)
-    return [int(inst.nodes[i]) for i in greedy_order(net, inst)]
+    return [int(inst.nodes[i]) for i in greedy_order(net, inst, top_fraction)]
 
 
 # ---------------------------------------------------------------------------------------------------- learner
@@ -663,9 +687,9 @@ class S2VLearner:
             "validation": score,
         }
 
-    def greedy_cover(self, graph: nx.Graph) -> list[int]:
+    def greedy_cover(self, graph: nx.Graph, top_fraction: float = 0.0) -> list[int]:
         """The learned greedy policy's vertex order on ``graph`` (see :func:`greedy_cover`)."""
-        return greedy_cover(self.net, graph, self.config.msg_scale)
+        return greedy_cover(self.net, graph, self.config.msg_scale, top_fraction)
 
     # -- persistence
     def save(self, path) -> None:
