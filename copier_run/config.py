@@ -100,6 +100,13 @@ class MvcSplitSizes:
     test: int = 45
 
 
+class LabelStart(str, Enum):
+    """What SCIP starts an MVC label from: nothing, or the pruned greedy cover (then no label is larger)."""
+
+    none = "none"
+    pruned_greedy = "pruned_greedy"
+
+
 @dataclass
 class MvcEnvConfig:
     """Minimum vertex cover on Erdos-Renyi graphs (p = 0.15), generated from ``instance_seed``."""
@@ -114,6 +121,7 @@ class MvcEnvConfig:
     label_time_limit: float = 60.0  # SCIP seconds per labelled graph (the paper: Gurobi, 1 hour)
     best_time_limit: float = 120.0  # SCIP seconds per test graph for its best-known objective
     label_jobs: int = 2  # labelling processes at once (one single-threaded SCIP each)
+    label_start: LabelStart = LabelStart.none  # SCIP's first incumbent for a label (mvc_run.LABEL_STARTS)
     data_dir: str = "data/mvc"  # the graph and label cache (plain files)
     #: the split the final models solve; unset (null) is the test split. Optional so that a record
     #: written before this key existed is the same config as an unset one

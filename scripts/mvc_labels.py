@@ -10,7 +10,8 @@ a label that fails is one line and exit 1, and nothing is written. Each label is
 the simplest method that does its job, greedy max-degree with its redundant vertices removed
 (``method=greedy_pruned``'s cover: ``mvc_run.greedy_max_degree``, then ``prune_redundant``; checked):
 how many labels it beats, and the mean ratio of the label's size to its cover's (below 1: the label
-is the better).
+is the better). ``start`` is what SCIP started from (``env.label_start``; from the pruned greedy
+cover no label can lose to it).
 
     python scripts/mvc_labels.py --results results --out results/tables   # part of `make table-mvc`
 """
@@ -24,13 +25,13 @@ from pathlib import Path
 
 import pandas as pd
 
-COLUMNS = ["scale", "split", "time_limit", "labels", "proved_optimal", "gap_mean", "gap_max", "seconds_mean",
+COLUMNS = ["scale", "split", "time_limit", "start", "labels", "proved_optimal", "gap_mean", "gap_max", "seconds_mean",
            "pruned_greedy_smaller", "label_over_pruned_greedy"]
 SPLITS = ("labelled", "validation", "test")
 
 
 def collect(results: Path) -> list[dict]:
-    """One row per (scale, split, time limit) of every instance set under ``results/mvc``."""
+    """One row per (scale, split, time limit, start) of every instance set under ``results/mvc``."""
     from copier_run.combinatorial import mvc, mvc_run
     from copier_run.errors import RunError
 
@@ -42,17 +43,17 @@ def collect(results: Path) -> list[dict]:
                 try:  # a label without its graph is an error too (read_graph: one line naming the file)
                     G = mvc.read_graph(path.with_name(path.name.removesuffix(mvc.LABEL_SUFFIX) + mvc.SUFFIX))
                     lab = mvc.read_label(path, G)  # the graph read once: the label's check and the anchor share it
-                    anchor = len(mvc.check_cover(G, mvc_run.prune_redundant(G, mvc_run.greedy_max_degree(G))))
+                    anchor = len(mvc.check_cover(G, mvc_run.pruned_greedy(G)))
                     labels.append({**lab, "anchor": anchor})
                 except (RunError, ValueError, OSError) as exc:
                     why = str(exc) if str(path) in str(exc) else f"{path}: {exc}"
                     raise SystemExit(f"mvc_labels: error: {why}") from None
-            for limit in sorted({float(lab["time_limit"]) for lab in labels}):
-                at = [lab for lab in labels if float(lab["time_limit"]) == limit]
+            for limit, start in sorted({(float(lab["time_limit"]), lab.get("start", "none")) for lab in labels}):
+                at = [lab for lab in labels if (float(lab["time_limit"]), lab.get("start", "none")) == (limit, start)]
                 # a label SCIP proved optimal has gap 0; an unknown gap (no dual bound) counts as unbounded
                 gaps = [0.0 if lab["status"] == "optimal" else (math.inf if lab.get("gap") is None else float(lab["gap"]))
                         for lab in at]
-                rows.append({"scale": data.parent.name, "split": split, "time_limit": limit, "labels": len(at),
+                rows.append({"scale": data.parent.name, "split": split, "time_limit": limit, "start": start, "labels": len(at),
                              "proved_optimal": sum(lab["status"] == "optimal" for lab in at),
                              "gap_mean": sum(gaps) / len(gaps), "gap_max": max(gaps),
                              "seconds_mean": sum(float(lab["seconds"]) for lab in at) / len(at),
@@ -62,11 +63,11 @@ def collect(results: Path) -> list[dict]:
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| scale | split | SCIP time limit (CPU s) | labels | proved optimal | proved gap, mean | proved gap, max | "
+    lines = ["| scale | split | SCIP time limit (CPU s) | SCIP's start | labels | proved optimal | proved gap, mean | proved gap, max | "
              "seconds per label | pruned greedy smaller | label / pruned greedy, mean |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['scale']} | {r['split']} | {r['time_limit']:g} | {r['labels']} | {r['proved_optimal']} | "
+        lines.append(f"| {r['scale']} | {r['split']} | {r['time_limit']:g} | {r['start']} | {r['labels']} | {r['proved_optimal']} | "
                      f"{r['gap_mean']:.4f} | {r['gap_max']:.4f} | {r['seconds_mean']:.1f} | {r['pruned_greedy_smaller']} | "
                      f"{r['label_over_pruned_greedy']:.4f} |")
     return "\n".join(lines) + "\n"

@@ -53,7 +53,8 @@ def test_labels_table_counts_proved_optima_and_gaps_by_hand(tmp_path):
     assert t.loc["test", "pruned_greedy_smaller"] == 0 and t.loc["test", "label_over_pruned_greedy"] == 1.0
     # on the star it is {0}: smaller than the label's 3 leaves, ratio 3 / 1
     assert t.loc["validation", "pruned_greedy_smaller"] == 1 and t.loc["validation", "label_over_pruned_greedy"] == 3.0
-    assert ("| 20-40 | test | 20 | 2 | 1 | 0.2500 | 0.5000 | 10.1 | 0 | 1.0000 |"
+    assert t.loc["test", "start"] == "none"  # no start key: a label made before starts existed
+    assert ("| 20-40 | test | 20 | none | 2 | 1 | 0.2500 | 0.5000 | 10.1 | 0 | 1.0000 |"
             in (tmp_path / "out" / "mvc_labels.md").read_text())
 
 
@@ -81,3 +82,53 @@ def test_method_labels_labels_every_split_and_writes_no_run_record(tmp_path):
     again = run_cli(tmp_path, *args, "method=labels", f"env.data_dir={data}", res=results)
     ok(again)
     assert "labels ready" in again.stdout
+
+
+def _greedy_then_pruned(G) -> list[int]:
+    """Greedy max-degree then redundant vertices dropped, written here apart from mvc_run's."""
+    left = {v: set(G.adj[v]) - {v} for v in G}
+    cover = []
+    while any(left.values()):
+        v = max(sorted(left), key=lambda u: len(left[u]))
+        cover.append(v)
+        for u in left.pop(v):
+            left[u].discard(v)
+    chosen = set(cover)
+    for v in reversed(cover):
+        if all(u in chosen for u in G.adj[v]):
+            chosen.discard(v)
+    return sorted(chosen)
+
+
+def test_scip_starts_from_the_cover_it_is_given():
+    """With a time limit too short for SCIP to search (its only cover then is every vertex, from its
+    trivial heuristic), a starting cover is what it returns or better; a start that is no cover is refused."""
+    import networkx as nx
+
+    from copier_run.combinatorial import mvc
+
+    G = nx.erdos_renyi_graph(60, 0.15, seed=0)
+    start = _greedy_then_pruned(G)
+    assert len(start) < 60
+    got = mvc.solve_scip(G, time_limit=1e-4, start=start)
+    assert got.objective <= len(start) and all(u in got.cover or v in got.cover for u, v in G.edges())
+    with pytest.raises(ValueError):
+        mvc.solve_scip(G, time_limit=1e-4, start=start[1:] if start else [])
+
+
+def test_labels_from_the_pruned_greedy_start_never_lose_to_it_and_a_changed_start_relabels(tmp_path):
+    data, results = tmp_path / "data", tmp_path / "runs"
+    args = [a for a in TINY_MVC if a != "quiet=true"] + [f"env.data_dir={data}"]
+    ok(run_cli(tmp_path, *args, "method=labels", "env.label_start=pruned_greedy", res=results))
+    import networkx as nx
+
+    files = sorted(data.glob("*/instances_0/*/*.label.json"))
+    assert len(files) == 6
+    for f in files:
+        lab = json.loads(f.read_text())
+        assert lab["start"] == "pruned_greedy", f
+        G = nx.read_edgelist(f.with_name(f.name.removesuffix(".label.json") + ".edgelist"), nodetype=int)
+        assert all(u in lab["cover"] or v in lab["cover"] for u, v in G.edges())
+        assert lab["objective"] <= len(_greedy_then_pruned(G)), f
+    ok(run_cli(tmp_path, *args, "method=labels", res=results))  # env.label_start=none: made again, no start
+    assert all("start" not in json.loads(f.read_text()) for f in files)

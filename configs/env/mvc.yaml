@@ -11,3 +11,4 @@ node_budget: ${mvc_node_budget:${.scale}}  # the original code's: 100, 200, 300,
 rounds: 4
 label_time_limit: 60    # SCIP seconds per labelled graph (the paper: Gurobi for an hour)
 best_time_limit: 120    # SCIP seconds per test graph: the best-known objective of the primal gap
+label_start: none       # or pruned_greedy: SCIP starts each label from the pruned greedy cover (never larger)

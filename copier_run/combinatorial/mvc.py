@@ -24,7 +24,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import networkx as nx
 import numpy as np
@@ -234,11 +234,19 @@ class Solution:
 
 
 def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | None = None,
-               seed: int = 0) -> Solution:
+               seed: int = 0, start: Iterable[int] | None = None) -> Solution:
     """Solve the ILP with SCIP's default settings (default node selection) under an optional
-    node budget (limits/nodes) and time limit (limits/time, seconds). Raises Interrupted when
-    SIGINT or SIGTERM stopped the solve."""
+    node budget (limits/nodes) and time limit (limits/time, seconds), from an optional starting
+    cover (``start``: SCIP's first incumbent, so the result is never larger). Raises Interrupted
+    when SIGINT or SIGTERM stopped the solve."""
     m, x = build_ilp(G, seed=seed)
+    if start is not None:
+        chosen = set(check_cover(G, start))  # a start that is no cover would be refused by SCIP unseen
+        sol = m.createSol()
+        for v, var in x.items():
+            m.setSolVal(sol, var, 1.0 if v in chosen else 0.0)
+        if not m.addSol(sol, free=True):
+            raise RuntimeError(f"graph {_name(G)}: SCIP refused the starting cover of {len(chosen)} vertices")
     if node_limit is not None:
         if isinstance(node_limit, bool) or not isinstance(node_limit, int) or node_limit < 1:
             raise ValueError(f"node_limit={node_limit!r}: must be a positive integer")
@@ -270,29 +278,33 @@ def label_path(graph_path: str | os.PathLike) -> Path:
     return graph_path.with_name(_graph_name(graph_path) + LABEL_SUFFIX)
 
 
-def label_graphs(paths: Sequence[str | os.PathLike], time_limit: float, seed: int = 0) -> list[Path]:
+def label_graphs(paths: Sequence[str | os.PathLike], time_limit: float, seed: int = 0,
+                 start: tuple[str, Callable[[nx.Graph], list[int]]] | None = None) -> list[Path]:
     """Label each graph with SCIP's best cover within `time_limit` seconds; return the label paths.
 
     Writes ``<name>.label.json`` = {graph, cover (sorted), objective, gap, seconds, status,
-    nodes, time_limit} atomically. A graph whose label exists is skipped after re-checking
-    that label (`read_label`), so a killed labelling resumes where it stopped; a label made
-    with another time limit is solved again (a label is a function of its graph and limit). Used for the
-    labelled split (the paper's expert: Gurobi, 1 h) and for the test set's best-known
-    objectives with a longer limit. Raises RuntimeError if SCIP finds no cover in time.
+    nodes, time_limit, start} atomically. ``start`` = (name, cover of a graph): SCIP starts from
+    that cover (so no label is larger than it); None starts from nothing (``start`` "none"). A graph
+    whose label exists is skipped after re-checking that label (`read_label`), so a killed labelling
+    resumes where it stopped; a label made with another time limit or start is solved again (a label
+    is a function of its graph, limit and start). Used for the labelled split (the paper's expert:
+    Gurobi, 1 h) and for the test set's best-known objectives with a longer limit. Raises
+    RuntimeError if SCIP finds no cover in time.
     """
+    name = start[0] if start else "none"
     out = []
     for gp in map(Path, paths):
         lp = label_path(gp)
         G = read_graph(gp)
-        if label_is_current(lp, time_limit):
+        if label_is_current(lp, time_limit, name):
             read_label(lp, G)
         else:
-            s = solve_scip(G, time_limit=time_limit, seed=seed)
+            s = solve_scip(G, time_limit=time_limit, seed=seed, start=start[1](G) if start else None)
             if s.cover is None:
                 raise RuntimeError(f"graph {_name(G)}: SCIP found no cover within {time_limit} s")
             record = {"graph": _name(G), "cover": sorted(s.cover), "objective": s.objective,
                       "gap": s.gap if math.isfinite(s.gap) else None, "seconds": s.seconds, "status": s.status, "nodes": s.nodes,
-                      "time_limit": time_limit}
+                      "time_limit": time_limit, **({"start": name} if start else {})}
             atomic_write_text(lp, json.dumps(record) + "\n")
         out.append(lp)
     return out
@@ -313,13 +325,15 @@ def _checked_record(path: Path, record: dict, G: nx.Graph) -> dict:
     return record
 
 
-def label_is_current(path: str | os.PathLike, time_limit: float) -> bool:
-    """Whether a label file exists and was made with `time_limit` seconds."""
+def label_is_current(path: str | os.PathLike, time_limit: float, start: str = "none") -> bool:
+    """Whether a label file exists and was made with `time_limit` seconds from `start` (a label
+    without the key started from nothing: every label made before starts existed)."""
     path = Path(path)
     if not path.exists():
         return False
     try:
-        return float(json.loads(path.read_text()).get("time_limit")) == float(time_limit)
+        record = json.loads(path.read_text())
+        return float(record.get("time_limit")) == float(time_limit) and record.get("start", "none") == start
     except (ValueError, TypeError, AttributeError):  # unreadable: read_label names the defect when it is read
         return True
 

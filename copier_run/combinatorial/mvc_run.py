@@ -182,18 +182,30 @@ def oracle(g: Graph, node_budget: int, seed: int) -> Result:
 # --------------------------------------------------------------------------------------- the family
 
 
-def labels(graphs: list[Graph], time_limit: float, seed: int, jobs: int = 1) -> list[tuple[Graph, list[int], dict]]:
-    """(graph, cover, label) per graph: SCIP's best cover within the limit (cached beside the graph).
+def pruned_greedy(G: nx.Graph) -> list[int]:
+    """Greedy max-degree, then its redundant vertices removed: the anchor a label must not lose to."""
+    return prune_redundant(G, greedy_max_degree(G))
+
+
+#: env.label_start -> what SCIP starts a label from (mvc.label_graphs); "none": from nothing
+LABEL_STARTS = {"none": None, "pruned_greedy": ("pruned_greedy", pruned_greedy)}
+
+
+def labels(graphs: list[Graph], time_limit: float, seed: int, jobs: int = 1,
+           start: str = "none") -> list[tuple[Graph, list[int], dict]]:
+    """(graph, cover, label) per graph: SCIP's best cover within the limit from ``start`` (a
+    LABEL_STARTS name), cached beside the graph.
 
     Missing labels are solved in ``jobs`` processes at once (one single-threaded SCIP each); every
     graph has its own label file, so the processes never write the same file.
     """
-    missing = [g.path for g in graphs if not mvc.label_is_current(mvc.label_path(g.path), time_limit)]
+    how = LABEL_STARTS[start]
+    missing = [g.path for g in graphs if not mvc.label_is_current(mvc.label_path(g.path), time_limit, start)]
     if jobs > 1 and len(missing) > 1:
         from joblib import Parallel, delayed
 
-        Parallel(n_jobs=jobs)(delayed(mvc.label_graphs)([p], time_limit, seed) for p in missing)
-    mvc.label_graphs([g.path for g in graphs], time_limit, seed)  # re-checks every label, solves none left
+        Parallel(n_jobs=jobs)(delayed(mvc.label_graphs)([p], time_limit, seed, how) for p in missing)
+    mvc.label_graphs([g.path for g in graphs], time_limit, seed, how)  # re-checks every label, solves none left
     out = []
     for g in graphs:
         lab = mvc.read_label(mvc.label_path(g.path), g.G)
@@ -216,7 +228,7 @@ class MvcProblem:
         env = plan.cfg.env
         limit = env.best_time_limit if split == "test" else env.label_time_limit
         return [(g, Result(g.name, "label", float(lab["objective"]), lab["cover"]))
-                for g, _, lab in labels(graphs, limit, 0, env.label_jobs)]
+                for g, _, lab in labels(graphs, limit, 0, env.label_jobs, env.label_start.value)]
 
     def view(self, plan: CombPlan, name: str):
         cfg = plan.cfg
