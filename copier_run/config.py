@@ -13,7 +13,7 @@ from enum import Enum
 from typing import Any, Optional, Union, get_args, get_origin, get_type_hints
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, OmegaConf
+from omegaconf import MISSING, OmegaConf, open_dict
 
 
 class Method(str, Enum):
@@ -379,6 +379,19 @@ def mvc_node_budget(scale: str) -> int:
     if scale not in MVC_NODE_BUDGETS:
         raise ValueError(f"env.scale={scale}: choose one of {', '.join(MVC_NODE_BUDGETS)}")
     return MVC_NODE_BUDGETS[scale]
+
+
+def saved_config(path, family: str) -> dict:
+    """A run's saved config (resolved) over the current schema's defaults, so that a key added to the
+    schema after the run was made (at its default) is no difference when a rerun compares configs."""
+    saved = OmegaConf.load(path)
+    try:
+        base = OmegaConf.structured(RunConfig)
+        with open_dict(base):
+            base.env = OmegaConf.structured(ENV_SCHEMAS[family])
+        return OmegaConf.to_container(OmegaConf.merge(base, saved), resolve=True, enum_to_str=True)
+    except Exception:  # a key the schema no longer has: compare as saved (and differ)
+        return OmegaConf.to_container(saved)
 
 
 def family_of(cfg: Any) -> str:

@@ -193,3 +193,26 @@ def test_committed_run_reproduces_its_first_iterations(name, tmp_path, monkeypat
     assert [int(r["iteration"]) for r in evaluated] == [n, n], "no evaluated row among those compared"
     for a, b in zip(strip(new), strip(old)):
         assert a == b, {k: (a[k], b[k]) for k in a if a[k] != b[k]}
+
+
+#: the committed combinatorial runs and the command line that makes each (with method=<folder>)
+COMMITTED_COMB = {"results/mvc/100-200": ["env=mvc", "experiment=mvc_figure5"],
+                  "results/path_planning/code_n20": ["env=path_planning", "experiment=path_figure"]}
+
+
+@pytest.mark.parametrize("folder,args", COMMITTED_COMB.items(), ids=[f.split("/")[1] for f in COMMITTED_COMB])
+def test_every_committed_combinatorial_run_is_what_its_make_target_composes_now(folder, args, monkeypatch):
+    """`make reproduce-mvc` / `reproduce-path` find each committed run complete, not "a different config"
+    (the runner's own comparison, experiment.record_diffs): a changed shipped setting that the committed
+    run did not use fails here, until the run is made again with it."""
+    from copier_run.cli import CONFIGS
+    from copier_run.combinatorial.experiment import record_diffs
+    from copier_run.precheck import plan_job
+
+    monkeypatch.chdir(ROOT)  # the configs' results_dir and data_dir are relative to the clone
+    methods = sorted(p.parent.name for p in (ROOT / folder).glob("*/seed_0.yaml"))
+    assert len(methods) >= 6, methods
+    for method in methods:
+        problem, plan = plan_job(CONFIGS, [*args, f"method={method}"])
+        assert problem is None, problem
+        assert record_diffs(plan) == [], (folder, method)

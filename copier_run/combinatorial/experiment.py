@@ -43,7 +43,7 @@ from omegaconf import OmegaConf
 
 from copier_run.combinatorial import instances as instlib
 from copier_run.combinatorial.cotrain import Result, cotrain_round
-from copier_run.config import RUNTIME_KEYS
+from copier_run.config import RUNTIME_KEYS, saved_config
 from copier_run.errors import ConfigError, DamagedError, RunError
 from copier_run.interrupt import Interrupted, Signals
 from copier_run.records import _atomic_write, diff_configs, metadata_dict, write_json, write_text
@@ -231,8 +231,16 @@ def comparable(plan: CombPlan, resolved: dict) -> dict:
     change of a learned view's settings does not make the solver's runs "different")."""
     trained = set(plan.problem.methods[plan.cfg.method.value][0])
     views = {v for names, _ in plan.problem.methods.values() for v in names}
-    skip = set(RUNTIME_KEYS) | {f"{v}_learner" for v in views - trained}
+    skip = set(RUNTIME_KEYS) | {"lam"} | {f"{v}_learner" for v in views - trained}  # lam: the control families'
     return {k: v for k, v in resolved.items() if k not in skip}
+
+
+def record_diffs(plan: CombPlan) -> list[str]:
+    """The keys in which the run recorded at ``plan``'s folder differs from ``plan`` (``key (old -> new)``;
+    none: a rerun resumes or skips it); the saved config is read over the current schema's defaults."""
+    old = saved_config(plan.stem.with_suffix(".yaml"), plan.family)
+    new = OmegaConf.to_container(plan.cfg, resolve=True, enum_to_str=True)
+    return diff_configs(comparable(plan, old), comparable(plan, new))
 
 
 def run(plan: CombPlan, multirun: bool = False) -> str:
@@ -249,8 +257,7 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
     def judge(locked: bool) -> tuple[None, str | None]:
         if not cfg_path.exists() or cfg.overwrite:
             return None, None
-        old = OmegaConf.to_container(OmegaConf.load(cfg_path))
-        diffs = diff_configs(comparable(plan, old), comparable(plan, resolved))
+        diffs = record_diffs(plan)
         if diffs:
             raise ConfigError("results_dir", cfg.results_dir, f"{csv_path} holds a run of a different config ({'; '.join(diffs)}); use overwrite=true or another results_dir")
         # a run recorded complete is checked (and a damaged CSV repaired) only under the lock

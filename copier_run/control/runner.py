@@ -19,14 +19,14 @@ from datetime import datetime, timezone
 import gymnasium as gym
 import numpy as np
 import torch as th
-from omegaconf import OmegaConf, open_dict
+from omegaconf import OmegaConf
 
 from copier_run.control import checkpoint, diagnostics, exchange, learners, tblog
 from copier_run.control.envs import make_envs
 from copier_run.errors import ConfigError, DamagedError, RunError
 from copier_run.interrupt import Interrupted, Signals
 from copier_run.control.plan import Plan, PolicySpec
-from copier_run.config import ENV_SCHEMAS, RUNTIME_KEYS, RunConfig, family_of
+from copier_run.config import RUNTIME_KEYS, family_of, saved_config
 from copier_run.records import CsvCheck, CsvLog, check_csv, diff_configs, metadata_dict, truncate, write_json, write_text
 from copier_run.lifecycle import run_once
 from copier_run.control.rollout import Collector, NumpyActor, evaluate, to_buffer
@@ -175,19 +175,6 @@ def derived_columns(plan: Plan):
     return expected
 
 
-def saved_config(path, cfg) -> dict:
-    """A run's saved config over the current schema's defaults, so that a key added to the schema
-    after the run was made (at its default) is no difference."""
-    saved = OmegaConf.load(path)
-    try:
-        base = OmegaConf.structured(RunConfig)
-        with open_dict(base):
-            base.env = OmegaConf.structured(ENV_SCHEMAS[family_of(cfg)])
-        return config_dict(OmegaConf.merge(base, saved))
-    except Exception:  # a key the schema no longer has: compare as saved (and differ)
-        return OmegaConf.to_container(saved)
-
-
 def inspect(plan: Plan) -> Decision:
     """Decide from the files alone (reads only) what the run must do; refuses what it cannot trust.
 
@@ -201,7 +188,7 @@ def inspect(plan: Plan) -> Decision:
         if p.csv.exists():
             raise ConfigError("results_dir", cfg.results_dir, f"{p.csv} exists without its config {p.config.name}; use overwrite=true")
         return Decision("fresh")
-    old = saved_config(p.config, cfg)
+    old = saved_config(p.config, family_of(cfg))
     diffs = diff_configs(comparable(old), comparable(config_dict(cfg)))
     if diffs:
         raise ConfigError(
