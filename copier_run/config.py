@@ -381,17 +381,25 @@ def mvc_node_budget(scale: str) -> int:
     return MVC_NODE_BUDGETS[scale]
 
 
-def saved_config(path, family: str) -> dict:
-    """A run's saved config (resolved) over the current schema's defaults, so that a key added to the
-    schema after the run was made (at its default) is no difference when a rerun compares configs."""
+def load_saved(path) -> Any:
+    """A run's saved config file over the current schema's defaults (its family's env schema
+    included), so that a key added to the schema after the run was made reads as its default."""
     saved = OmegaConf.load(path)
-    try:
-        base = OmegaConf.structured(RunConfig)
+    base = OmegaConf.structured(RunConfig)
+    family = family_of(saved)
+    if family in ENV_SCHEMAS:
         with open_dict(base):
             base.env = OmegaConf.structured(ENV_SCHEMAS[family])
-        return OmegaConf.to_container(OmegaConf.merge(base, saved), resolve=True, enum_to_str=True)
+    return OmegaConf.merge(base, saved)
+
+
+def saved_config(path) -> dict:
+    """:func:`load_saved`, resolved: what a rerun compares with its own config, so that a key added
+    to the schema after the run was made (at its default) is no difference."""
+    try:
+        return OmegaConf.to_container(load_saved(path), resolve=True, enum_to_str=True)
     except Exception:  # a key the schema no longer has: compare as saved (and differ)
-        return OmegaConf.to_container(saved)
+        return OmegaConf.to_container(OmegaConf.load(path))
 
 
 def family_of(cfg: Any) -> str:

@@ -286,15 +286,13 @@ def test_the_shipped_path_view_settings_are_the_committed_sweeps_choice(tmp_path
 def test_the_ilp_sweeps_committed_reference_rows_are_what_the_code_solves(method):
     # The reference rows beside the sweep (SCIP's default, the oracle) re-solved from the committed
     # validation graphs and labels: the first two validation graphs, objective and nodes.
-    from omegaconf import OmegaConf
-
     from copier_run.combinatorial.mvc_run import MVC, make_mvc_plan
-    from copier_run.config import RunConfig
+    from copier_run.config import load_saved
 
     stem = ROOT / "results" / "sweeps" / "ilp" / "reference" / "mvc" / "100-200" / method / "seed_0"
     if not stem.with_suffix(".csv").exists():
         pytest.skip("the sweep's records are not committed yet (make sweep-ilp)")
-    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(ROOT / "results" / "mvc")  # the committed graphs and labels
     plan = make_mvc_plan(cfg)
     rows = pd.read_csv(stem.with_suffix(".csv"))

@@ -20,14 +20,12 @@ METHODS = ("copier", "single", "retrospective", "oracle", "scip", "approx", "gre
 
 
 def _plan(method: str):
-    from omegaconf import OmegaConf
-
     from copier_run.combinatorial.mvc_run import make_mvc_plan
-    from copier_run.config import RunConfig
+    from copier_run.config import load_saved
 
     stem = RUNS / method / "seed_0"
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
-    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(RESULTS / "mvc")  # the committed instances, wherever the clone is
     return make_mvc_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
 

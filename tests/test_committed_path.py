@@ -24,14 +24,12 @@ METHODS = ("copier", "single", "retrospective", "scip", "scip_qcqp", "scip_sum")
 
 
 def _plan(method: str):
-    from omegaconf import OmegaConf
-
     from copier_run.combinatorial.path_run import make_path_plan
-    from copier_run.config import RunConfig
+    from copier_run.config import load_saved
 
     stem = RUNS / method / "seed_0"
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
-    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(RESULTS / "path_planning")  # the committed maps, wherever the clone is
     return make_path_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
 

@@ -153,16 +153,14 @@ class _Stop(Exception):
 
 @pytest.mark.parametrize("name", sorted(RERUN))
 def test_committed_run_reproduces_its_first_iterations(name, tmp_path, monkeypatch):
-    from omegaconf import OmegaConf
-
     from copier_run.control import checkpoint, runner
-    from copier_run.config import RunConfig
+    from copier_run.config import load_saved
     from copier_run.families import make_plan
     from copier_run.records import read_rows
 
     stem, n = RERUN[name], N_RERUN
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
-    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg = load_saved(stem.with_suffix(".yaml"))
     assert cfg.eval_every == 25 and n % cfg.eval_every == 0
     # runtime keys only: where the rows go, silence, and a checkpoint (never written) at iteration n
     cfg.results_dir, cfg.quiet, cfg.checkpoint_every, cfg.overwrite = str(tmp_path), True, n, False

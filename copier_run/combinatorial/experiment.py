@@ -238,7 +238,7 @@ def comparable(plan: CombPlan, resolved: dict) -> dict:
 def record_diffs(plan: CombPlan) -> list[str]:
     """The keys in which the run recorded at ``plan``'s folder differs from ``plan`` (``key (old -> new)``;
     none: a rerun resumes or skips it); the saved config is read over the current schema's defaults."""
-    old = saved_config(plan.stem.with_suffix(".yaml"), plan.family)
+    old = saved_config(plan.stem.with_suffix(".yaml"))
     new = OmegaConf.to_container(plan.cfg, resolve=True, enum_to_str=True)
     return diff_configs(comparable(plan, old), comparable(plan, new))
 

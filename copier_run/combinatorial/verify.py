@@ -205,7 +205,7 @@ def load_plan(stem: Path, root: Path | None = None) -> tuple[CombPlan, dict]:
     """The plan and metadata of the run recorded at ``stem`` (``seed_<n>``: its .yaml and .json), for
     a table: the instance set is the one the metadata names (relative to the working directory, else
     to ``root``); the config's checks are not repeated (a table needs no solver licence)."""
-    from copier_run.config import RunConfig
+    from copier_run.config import load_saved
 
     meta_path, cfg_path = stem.with_suffix(".json"), stem.with_suffix(".yaml")
     for p in (meta_path, cfg_path):
@@ -218,7 +218,7 @@ def load_plan(stem: Path, root: Path | None = None) -> tuple[CombPlan, dict]:
     if not isinstance(meta, dict):
         raise DamagedError(f"{meta_path}: unreadable metadata (not a JSON object)")
     try:
-        cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(cfg_path))
+        cfg = load_saved(cfg_path)
     except Exception as exc:  # a YAML or schema error: the record cannot say what run it is
         raise DamagedError(f"{cfg_path}: unreadable config ({' '.join(str(exc).split())[:200]})") from None
     family = cfg.env.get("family")

@@ -26,7 +26,7 @@ from copier_run.control.envs import make_envs
 from copier_run.errors import ConfigError, DamagedError, RunError
 from copier_run.interrupt import Interrupted, Signals
 from copier_run.control.plan import Plan, PolicySpec
-from copier_run.config import RUNTIME_KEYS, family_of, saved_config
+from copier_run.config import RUNTIME_KEYS, saved_config
 from copier_run.records import CsvCheck, CsvLog, check_csv, diff_configs, metadata_dict, truncate, write_json, write_text
 from copier_run.lifecycle import run_once
 from copier_run.control.rollout import Collector, NumpyActor, evaluate, to_buffer
@@ -188,7 +188,7 @@ def inspect(plan: Plan) -> Decision:
         if p.csv.exists():
             raise ConfigError("results_dir", cfg.results_dir, f"{p.csv} exists without its config {p.config.name}; use overwrite=true")
         return Decision("fresh")
-    old = saved_config(p.config, family_of(cfg))
+    old = saved_config(p.config)
     diffs = diff_configs(comparable(old), comparable(config_dict(cfg)))
     if diffs:
         raise ConfigError(
