@@ -3,7 +3,7 @@
 Hydra merges every YAML file and command-line override into these dataclasses, so a misspelt key
 or a value of the wrong type is rejected while composing, before anything runs or is written.
 Checks that need more than a type (index ranges, positivity, a registered env id) live in
-:func:`copier_run.plan.make_plan`.
+:func:`copier_run.families.make_plan`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from enum import Enum
 from typing import Any, Optional, Union, get_args, get_origin, get_type_hints
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, OmegaConf
+from omegaconf import MISSING, OmegaConf, open_dict
 
 
 class Method(str, Enum):
@@ -100,6 +100,13 @@ class MvcSplitSizes:
     test: int = 45
 
 
+class LabelStart(str, Enum):
+    """What SCIP starts an MVC label from: nothing, or the pruned greedy cover (then no label is larger)."""
+
+    none = "none"
+    pruned_greedy = "pruned_greedy"
+
+
 @dataclass
 class MvcEnvConfig:
     """Minimum vertex cover on Erdos-Renyi graphs (p = 0.15), generated from ``instance_seed``."""
@@ -114,6 +121,7 @@ class MvcEnvConfig:
     label_time_limit: float = 60.0  # SCIP seconds per labelled graph (the paper: Gurobi, 1 hour)
     best_time_limit: float = 120.0  # SCIP seconds per test graph for its best-known objective
     label_jobs: int = 2  # labelling processes at once (one single-threaded SCIP each)
+    label_start: LabelStart = LabelStart.none  # SCIP's first incumbent for a label (mvc_run.LABEL_STARTS)
     data_dir: str = "data/mvc"  # the graph and label cache (plain files)
     #: the split the final models solve; unset (null) is the test split. Optional so that a record
     #: written before this key existed is the same config as an unset one
@@ -302,7 +310,7 @@ RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_
 
 def _schema_fields(schema: type) -> dict[str, Any]:
     """Field name -> type of a schema dataclass, Optional[...] unwrapped."""
-    # each schema's names resolve in its own module (plan.register_family's schemas live in the user's;
+    # each schema's names resolve in its own module (families.register_family's schemas live in the user's;
     # LearnerOverrides has this module's __module__ for the same reason)
     hints = get_type_hints(schema)
     out = {}
@@ -352,7 +360,7 @@ ENV_SCHEMAS = {Family.control.value: EnvConfig, Family.mvc.value: MvcEnvConfig,
 #: top-level keys and groups that belong to one family only (refused in the others)
 FAMILY_KEYS = {
     # lam weighs the control families' auxiliary loss; the combinatorial ones weigh their
-    # demonstrations by graph_learner.demo_c (MVC) and have no exchange modes (plan.check_family_keys)
+    # demonstrations by graph_learner.demo_c (MVC) and have no exchange modes (families.check_family_keys)
     Family.control.value: ("views", "learner", "learner_a", "learner_b", "lam", "lam_schedule", "lam_final",
                            "total_timesteps", "eval_episodes", "eval_every", "diagnostics", "exchange.mode",
                            "exchange.loss", "logger"),
@@ -371,6 +379,27 @@ def mvc_node_budget(scale: str) -> int:
     if scale not in MVC_NODE_BUDGETS:
         raise ValueError(f"env.scale={scale}: choose one of {', '.join(MVC_NODE_BUDGETS)}")
     return MVC_NODE_BUDGETS[scale]
+
+
+def load_saved(path) -> Any:
+    """A run's saved config file over the current schema's defaults (its family's env schema
+    included), so that a key added to the schema after the run was made reads as its default."""
+    saved = OmegaConf.load(path)
+    base = OmegaConf.structured(RunConfig)
+    family = family_of(saved)
+    if family in ENV_SCHEMAS:
+        with open_dict(base):
+            base.env = OmegaConf.structured(ENV_SCHEMAS[family])
+    return OmegaConf.merge(base, saved)
+
+
+def saved_config(path) -> dict:
+    """:func:`load_saved`, resolved: what a rerun compares with its own config, so that a key added
+    to the schema after the run was made (at its default) is no difference."""
+    try:
+        return OmegaConf.to_container(load_saved(path), resolve=True, enum_to_str=True)
+    except Exception:  # a key the schema no longer has: compare as saved (and differ)
+        return OmegaConf.to_container(OmegaConf.load(path))
 
 
 def family_of(cfg: Any) -> str:

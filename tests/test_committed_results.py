@@ -153,16 +153,14 @@ class _Stop(Exception):
 
 @pytest.mark.parametrize("name", sorted(RERUN))
 def test_committed_run_reproduces_its_first_iterations(name, tmp_path, monkeypatch):
-    from omegaconf import OmegaConf
-
-    from copier_run import checkpoint, runner
-    from copier_run.config import RunConfig
-    from copier_run.plan import make_plan
+    from copier_run.control import checkpoint, runner
+    from copier_run.config import load_saved
+    from copier_run.families import make_plan
     from copier_run.records import read_rows
 
     stem, n = RERUN[name], N_RERUN
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
-    cfg = OmegaConf.merge(OmegaConf.structured(RunConfig), OmegaConf.load(stem.with_suffix(".yaml")))
+    cfg = load_saved(stem.with_suffix(".yaml"))
     assert cfg.eval_every == 25 and n % cfg.eval_every == 0
     # runtime keys only: where the rows go, silence, and a checkpoint (never written) at iteration n
     cfg.results_dir, cfg.quiet, cfg.checkpoint_every, cfg.overwrite = str(tmp_path), True, n, False
@@ -193,3 +191,32 @@ def test_committed_run_reproduces_its_first_iterations(name, tmp_path, monkeypat
     assert [int(r["iteration"]) for r in evaluated] == [n, n], "no evaluated row among those compared"
     for a, b in zip(strip(new), strip(old)):
         assert a == b, {k: (a[k], b[k]) for k in a if a[k] != b[k]}
+
+
+#: the committed combinatorial runs and the command line that makes each (with method=<folder>)
+COMMITTED_COMB = {"results/mvc/100-200": ["env=mvc", "experiment=mvc_figure5"],
+                  "results/path_planning/code_n20": ["env=path_planning", "experiment=path_figure"]}
+
+
+@pytest.mark.parametrize("folder,args", [
+    pytest.param("results/mvc/100-200", COMMITTED_COMB["results/mvc/100-200"], id="mvc"),
+    # strict: once the re-run with the sweep's setting is committed this passes, and the mark must go
+    pytest.param("results/path_planning/code_n20", COMMITTED_COMB["results/path_planning/code_n20"], id="path_planning",
+                 marks=pytest.mark.xfail(strict=True, reason="the committed path run used RankNet 3 x 64 before the "
+                                         "settings sweep chose 2 x 32 (docs/path.md); its re-run is not committed yet")),
+])
+def test_every_committed_combinatorial_run_is_what_its_make_target_composes_now(folder, args, monkeypatch):
+    """`make reproduce-mvc` / `reproduce-path` find each committed run complete, not "a different config"
+    (the runner's own comparison, experiment.record_diffs): a changed shipped setting that the committed
+    run did not use fails here, until the run is made again with it."""
+    from copier_run.cli import CONFIGS
+    from copier_run.combinatorial.experiment import record_diffs
+    from copier_run.precheck import plan_job
+
+    monkeypatch.chdir(ROOT)  # the configs' results_dir and data_dir are relative to the clone
+    methods = sorted(p.parent.name for p in (ROOT / folder).glob("*/seed_0.yaml"))
+    assert len(methods) >= 6, methods
+    for method in methods:
+        problem, plan = plan_job(CONFIGS, [*args, f"method={method}"])
+        assert problem is None, problem
+        assert record_diffs(plan) == [], (folder, method)
