@@ -198,13 +198,7 @@ COMMITTED_COMB = {"results/mvc/100-200": ["env=mvc", "experiment=mvc_figure5"],
                   "results/path_planning/code_n20": ["env=path_planning", "experiment=path_figure"]}
 
 
-@pytest.mark.parametrize("folder,args", [
-    pytest.param("results/mvc/100-200", COMMITTED_COMB["results/mvc/100-200"], id="mvc"),
-    # strict: once the re-run with the sweep's setting is committed this passes, and the mark must go
-    pytest.param("results/path_planning/code_n20", COMMITTED_COMB["results/path_planning/code_n20"], id="path_planning",
-                 marks=pytest.mark.xfail(strict=True, reason="the committed path run used RankNet 3 x 64 before the "
-                                         "settings sweep chose 2 x 32 (docs/path.md); its re-run is not committed yet")),
-])
+@pytest.mark.parametrize("folder,args", COMMITTED_COMB.items(), ids=["mvc", "path_planning"])
 def test_every_committed_combinatorial_run_is_what_its_make_target_composes_now(folder, args, monkeypatch):
     """`make reproduce-mvc` / `reproduce-path` find each committed run complete, not "a different config"
     (the runner's own comparison, experiment.record_diffs): a changed shipped setting that the committed

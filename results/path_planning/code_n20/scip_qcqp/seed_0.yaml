@@ -19,6 +19,7 @@ env:
   best_time_limit: 10.0
   label_jobs: 2
   data_dir: results/path_planning
+  eval_split: null
 views:
   split: default
   a: null
@@ -52,9 +53,8 @@ graph_learner: null
 ilp_learner: null
 milp_learner:
   hidden:
-  - 64
-  - 64
-  - 64
+  - 32
+  - 32
   learning_rate: 0.001
   epochs: 50
   patience: 5
@@ -62,9 +62,8 @@ milp_learner:
   passes: 2
 qcqp_learner:
   hidden:
-  - 64
-  - 64
-  - 64
+  - 32
+  - 32
   learning_rate: 0.001
   epochs: 50
   patience: 5
@@ -87,6 +86,6 @@ eval_every: 10
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results
-overwrite: false
+overwrite: true
 quiet: false
 logger: csv
