@@ -9,6 +9,8 @@ COPIER_COMMITTED_RESULTS=<folder> checks another reproduction's results/control 
 
 from __future__ import annotations
 
+import importlib.util
+
 import json
 import os
 import shutil
@@ -211,6 +213,8 @@ def test_every_committed_combinatorial_run_is_what_its_make_target_composes_now(
     methods = sorted(p.parent.name for p in (ROOT / folder).glob("*/seed_0.yaml"))
     assert len(methods) >= 6, methods
     for method in methods:
+        if method == "gurobi" and importlib.util.find_spec("gurobipy") is None:
+            continue  # the make targets add gurobi only where gurobipy is installed (Makefile: PATH_ALL, MVC_ALL)
         problem, plan = plan_job(CONFIGS, [*args, f"method={method}"])
         assert problem is None, problem
         assert record_diffs(plan) == [], (folder, method)
