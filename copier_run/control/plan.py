@@ -15,7 +15,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from copier_run.control import learners
 from copier_run.control.envs import check_env_id
-from copier_run.checks import SHARED_INT_RANGES, check_finite, check_range, check_results_dir
+from copier_run.checks import check_finite, check_range, check_results_dir
 from copier_run.errors import ConfigError
 from copier_run.records import RunPaths
 from copier_run.control.views import SPLITS, View, make_views
@@ -61,9 +61,9 @@ def _learner_for(cfg: DictConfig, view_name: str) -> tuple[str, DictConfig]:
     return (key, own) if own is not None else ("learner", cfg.learner)
 
 
-#: the sane range of every integer key: beyond it a value is a typo, or overflows on the way
+#: the sane range of the control family's own integer keys (families.make_plan checks the shared ones,
+#: checks.SHARED_INT_RANGES): beyond it a value is a typo, or overflows on the way
 INT_RANGES = {
-    **SHARED_INT_RANGES,
     "total_timesteps": (1, 10**12),
     "eval_episodes": (1, 100_000),
     "eval_every": (1, 10**6),
