@@ -71,12 +71,14 @@ smoke-mvc: install
 	$(PY) scripts/comb_table.py --family mvc --results results/runs/mvc-smoke --out results/runs/mvc-smoke/tables
 
 # Figure 5 (configs/experiment/mvc_figure5.yaml); gurobi joins when installed. Each scale's labels come
-# first (method=labels: the expensive, reusable part, committed on their own), then every method at
-# every scale, two jobs at a time. The committed scale is 100-200; the paper's other three
-# (MVC_SCALES=100-200,200-300,300-400,400-500, or one alone: MVC_SCALES=300-400) wait for label limits
-# whose labels beat the pruned greedy cover (docs/mvc.md: at 10 / 20 CPU s they do not).
+# first (method=labels: the expensive, reusable part, committed on their own; each scale's label
+# settings: docs/mvc.md), then every method at every scale (or some: MVC_SCALES=300-400), two jobs at a
+# time, then at 100-200 the learned methods' other training seeds (MVC_SEEDS; the instances fixed, the
+# untrained methods' one run stands for every seed).
 MVC_ALL := $(MVC_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo ,gurobi)
-MVC_SCALES := 100-200
+MVC_SCALES := 100-200,200-300,300-400,400-500
+MVC_SEEDS := 1,2
+MVC_LEARNED := copier,single,retrospective
 labels-mvc: install
 	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=$(MVC_SCALES) method=labels env.label_jobs=2 \
 	    hydra.launcher.n_jobs=1
@@ -84,6 +86,8 @@ labels-mvc: install
 
 reproduce-mvc: labels-mvc
 	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=$(MVC_SCALES) method=$(MVC_ALL)
+	$(if $(findstring 100-200,$(MVC_SCALES)),$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=100-200 \
+	    seed=$(MVC_SEEDS) method=$(MVC_LEARNED))
 	$(MAKE) table-mvc fig-mvc
 
 # The held-out sweep that chose graph_learner.demo_c (validation graphs only; rule in the config),

@@ -101,10 +101,14 @@ class MvcSplitSizes:
 
 
 class LabelStart(str, Enum):
-    """What SCIP starts an MVC label from: nothing, or the pruned greedy cover (then no label is larger)."""
+    """How an MVC label is made (mvc_run.LABEL_RULES): SCIP from nothing; SCIP from the pruned greedy
+    cover (its first incumbent); or ``best_of``, SCIP from nothing and then the smaller of its cover and
+    the pruned greedy one. The last two never lose to pruned greedy; best_of does not steer SCIP's
+    search (at 400-500 vertices and 60 s the start held SCIP at the greedy cover: docs/mvc.md)."""
 
     none = "none"
     pruned_greedy = "pruned_greedy"
+    best_of = "best_of"
 
 
 @dataclass
@@ -121,7 +125,7 @@ class MvcEnvConfig:
     label_time_limit: float = 60.0  # SCIP seconds per labelled graph (the paper: Gurobi, 1 hour)
     best_time_limit: float = 120.0  # SCIP seconds per test graph for its best-known objective
     label_jobs: int = 2  # labelling processes at once (one single-threaded SCIP each)
-    label_start: LabelStart = LabelStart.none  # SCIP's first incumbent for a label (mvc_run.LABEL_STARTS)
+    label_start: LabelStart = LabelStart.none  # how a label is made (LabelStart, mvc_run.LABEL_RULES)
     data_dir: str = "data/mvc"  # the graph and label cache (plain files)
     #: the split the final models solve; unset (null) is the test split. Optional so that a record
     #: written before this key existed is the same config as an unset one
@@ -381,6 +385,25 @@ def mvc_node_budget(scale: str) -> int:
     return MVC_NODE_BUDGETS[scale]
 
 
+#: experiment=mvc_figure5's labels per scale: (labelled and validation CPU s, test CPU s, env.label_start).
+#: 100-200's were made at 10 / 20 s from nothing (committed, and their labels beat pruned greedy); at
+#: the larger scales 10 / 20 s labels lose to pruned greedy, and at 60 s a pruned-greedy start helps
+#: at 200-300 but holds SCIP at the greedy cover at 400-500 (docs/mvc.md), so those take the env
+#: defaults' 60 / 120 s and best_of (the better of SCIP's unstarted cover and pruned greedy's).
+MVC_FIGURE5_LABELS = {"100-200": (10.0, 20.0, "none"),
+                      "200-300": (60.0, 120.0, "best_of"), "300-400": (60.0, 120.0, "best_of"),
+                      "400-500": (60.0, 120.0, "best_of")}
+_LABEL_FIELDS = ("label_time_limit", "best_time_limit", "label_start")
+
+
+def mvc_figure5_labels(scale: str, key: str) -> Any:
+    """``${mvc_figure5_labels:${.scale},label_time_limit}`` (or best_time_limit, label_start) in
+    configs/experiment/mvc_figure5.yaml: a scale run alone gets its own label settings."""
+    if scale not in MVC_FIGURE5_LABELS:
+        raise ValueError(f"env.scale={scale}: choose one of {', '.join(MVC_FIGURE5_LABELS)}")
+    return MVC_FIGURE5_LABELS[scale][_LABEL_FIELDS.index(key)]
+
+
 def load_saved(path) -> Any:
     """A run's saved config file over the current schema's defaults (its family's env schema
     included), so that a key added to the schema after the run was made reads as its default."""
@@ -421,3 +444,5 @@ def register() -> None:
         OmegaConf.register_new_resolver("join", lambda xs: "x".join(str(x) for x in xs))
     if not OmegaConf.has_resolver("mvc_node_budget"):
         OmegaConf.register_new_resolver("mvc_node_budget", mvc_node_budget)
+    if not OmegaConf.has_resolver("mvc_figure5_labels"):
+        OmegaConf.register_new_resolver("mvc_figure5_labels", mvc_figure5_labels)

@@ -23,8 +23,9 @@ fixed before the runs they judge:
   unit is still the test instance (the seeds share the test set, so pooling (seed, instance) pairs
   would count one instance several times): an instance is a win when more of its seeds win than
   lose, a loss when more lose, else a tie; its gap is the mean over its seeds where both are
-  feasible. The pooled block is judged by the same rules. Runs that do not depend on the seed
-  (``SEEDLESS``: greedy, its pruned variant, the 2-approximation) pair their one seed with every seed.
+  feasible. The pooled block is judged by the same rules. Runs that train nothing
+  (``comb_table.UNTRAINED``: greedy, its pruned variant, the 2-approximation, the solvers), run at one
+  seed, pair that run with every training seed.
 
 The anchors (MVC): the learned graph views against greedy max-degree and its pruned variant; the
 ILP views against the oracle node selector (the label as its target, same node budget) and SCIP's
@@ -54,7 +55,6 @@ from control_table import DASH, num, tidy_csv, write_all  # noqa: E402
 
 ALPHA = 0.05
 HOLDS, REFUTED, NOT_SHOWN, NO_DATA = "holds", "refuted", "not shown", "no data"
-SEEDLESS = frozenset({"greedy", "greedy_pruned", "approx"})
 CSV_COLUMNS = ["scale", "seeds", "claim", "kind", "x", "y", "n", "wins", "ties", "losses", "p_value", "mean_rel_gap",
                "ci_low", "ci_high", "x_nodes", "y_nodes", "verdict"]
 
@@ -148,15 +148,6 @@ def _rows(d: pd.DataFrame, scale: str, row: tuple[str, str]) -> pd.DataFrame:
     return d[(d["scale"] == scale) & (d["run"] == run) & (d["method"] == method)]
 
 
-def _per_seed(rows: pd.DataFrame, seeds: list[int]) -> dict[int, pd.DataFrame]:
-    """Each seed's rows indexed by instance (a seedless run's one seed stands for every seed)."""
-    have = sorted(rows["seed"].unique())
-    if len(have) == 1 and rows["run"].iloc[0] in SEEDLESS:
-        one = rows.set_index("instance")
-        return {s: one for s in seeds}
-    return {s: rows[rows["seed"] == s].set_index("instance") for s in have}
-
-
 def judge_block(out: list[int], gaps: list[float], xn: list[float], yn: list[float]) -> dict:
     wins, losses = out.count(1), out.count(-1)
     p = sign_test(wins, losses)
@@ -175,7 +166,7 @@ def judge(d: pd.DataFrame, scale: str, c: Claim) -> list[dict]:
                  "mean_rel_gap": math.nan, "ci_low": math.nan, "ci_high": math.nan, "x_nodes": math.nan,
                  "y_nodes": math.nan, "verdict": NO_DATA}]
     all_seeds = sorted(set(xr["seed"]) | set(yr["seed"]))
-    xs, ys = _per_seed(xr, all_seeds), _per_seed(yr, all_seeds)
+    xs, ys = comb_table.seeds_of(xr, all_seeds), comb_table.seeds_of(yr, all_seeds)
     seeds = sorted(set(xs) & set(ys))
     blocks, per_instance = [], {}
     for s in seeds:

@@ -114,6 +114,20 @@ def load(results: Path, family: str = "mvc", split: str = "test") -> pd.DataFram
 
 #: runs a scale may lack and still be tabled (the solver's licence is an optional extra)
 OPTIONAL_RUNS = {"gurobi"}
+#: runs that train nothing: run at one seed, that run stands for every training seed (it is compared
+#: with each seed's CoPiEr Final). Greedy, its pruned variant and the 2-approximation use no seed;
+#: the solvers' seed is their own search's, not a learner's (the training seeds vary the learners only)
+UNTRAINED = frozenset({"greedy", "greedy_pruned", "approx", "scip", "oracle", "gurobi", "scip_qcqp", "scip_sum"})
+
+
+def seeds_of(rows: pd.DataFrame, seeds: list[int]) -> dict[int, pd.DataFrame]:
+    """One run's rows per training seed, indexed by instance: an untrained run's one seed stands for
+    every seed in ``seeds``; any other run has its own seeds only."""
+    have = sorted(rows["seed"].unique())
+    if len(have) == 1 and rows["run"].iloc[0] in UNTRAINED:
+        one = rows.set_index("instance")
+        return {s: one for s in seeds}
+    return {s: rows[rows["seed"] == s].set_index("instance") for s in have}
 
 
 def whole_scales(d: pd.DataFrame, family: str = "mvc") -> list[str]:
@@ -131,19 +145,24 @@ def whole_scales(d: pd.DataFrame, family: str = "mvc") -> list[str]:
 
 
 def compute(d: pd.DataFrame, family: str = "mvc") -> list[dict]:
-    ref = d[(d["run"] == "copier") & (d["method"] == "final")].set_index(["scale", "seed", "instance"])["objective"]
+    final = d[(d["run"] == "copier") & (d["method"] == "final")]
     out = []
     for scale in sorted(d["scale"].unique()):
+        ref = final[final["scale"] == scale]
+        ref_seeds = sorted(ref["seed"].unique())
+        ref = ref.set_index(["seed", "instance"])["objective"]
         for (run, method), label in LABELS[family]:
             rows = d[(d["scale"] == scale) & (d["run"] == run) & (d["method"] == method)]
             vals, gaps, infeasible = [], [], 0
-            for r in rows.itertuples():
-                key = (scale, r.seed, r.instance)
-                if not math.isfinite(r.objective):
-                    infeasible += 1
-                elif key in ref.index and math.isfinite(ref[key]):
-                    vals.append((r.objective - ref[key]) / ref[key])
-                    gaps.append(r.gap)
+            # a cell pools (seed, instance) pairs; an untrained run's one seed meets every seed's Final
+            for seed, by_instance in (seeds_of(rows, ref_seeds).items() if len(rows) else ()):
+                for instance, r in by_instance.iterrows():
+                    key = (seed, instance)
+                    if not math.isfinite(r.objective):
+                        infeasible += 1
+                    elif key in ref.index and math.isfinite(ref[key]):
+                        vals.append((r.objective - ref[key]) / ref[key])
+                        gaps.append(r.gap)
             if not vals and not infeasible:
                 continue
             s = summary(vals, len(vals)) if vals else dict.fromkeys(("mean", "std", "iqm", "ci_low", "ci_high"), math.nan) | {"n": 0}

@@ -10,8 +10,10 @@ a label that fails is one line and exit 1, and nothing is written. Each label is
 the simplest method that does its job, greedy max-degree with its redundant vertices removed
 (``method=greedy_pruned``'s cover: ``mvc_run.greedy_max_degree``, then ``prune_redundant``; checked):
 how many labels it beats, and the mean ratio of the label's size to its cover's (below 1: the label
-is the better). ``start`` is what SCIP started from (``env.label_start``; from the pruned greedy
-cover no label can lose to it).
+is the better). ``start`` is the label's rule (``env.label_start``: ``none``, SCIP from nothing;
+``pruned_greedy``, SCIP from that cover; ``best_of``, the better of SCIP's unstarted cover and
+pruned greedy's; under the last two no label can lose to it), and ``pruned_greedy_kept`` counts
+the best_of labels that are pruned greedy's cover (SCIP's own was larger).
 
     python scripts/mvc_labels.py --results results --out results/tables   # part of `make table-mvc`
 """
@@ -25,7 +27,7 @@ from pathlib import Path
 
 import pandas as pd
 
-COLUMNS = ["scale", "split", "time_limit", "start", "labels", "proved_optimal", "gap_mean", "gap_max", "seconds_mean",
+COLUMNS = ["scale", "split", "time_limit", "start", "labels", "pruned_greedy_kept", "proved_optimal", "gap_mean", "gap_max", "seconds_mean",
            "pruned_greedy_smaller", "label_over_pruned_greedy"]
 SPLITS = ("labelled", "validation", "test")
 
@@ -54,6 +56,7 @@ def collect(results: Path) -> list[dict]:
                 gaps = [0.0 if lab["status"] == "optimal" else (math.inf if lab.get("gap") is None else float(lab["gap"]))
                         for lab in at]
                 rows.append({"scale": data.parent.name, "split": split, "time_limit": limit, "start": start, "labels": len(at),
+                             "pruned_greedy_kept": sum(lab.get("source", "scip") != "scip" for lab in at),
                              "proved_optimal": sum(lab["status"] == "optimal" for lab in at),
                              "gap_mean": sum(gaps) / len(gaps), "gap_max": max(gaps),
                              "seconds_mean": sum(float(lab["seconds"]) for lab in at) / len(at),
@@ -63,11 +66,11 @@ def collect(results: Path) -> list[dict]:
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| scale | split | SCIP time limit (CPU s) | SCIP's start | labels | proved optimal | proved gap, mean | proved gap, max | "
+    lines = ["| scale | split | SCIP time limit (CPU s) | rule | labels | pruned greedy's kept | proved optimal | proved gap, mean | proved gap, max | "
              "seconds per label | pruned greedy smaller | label / pruned greedy, mean |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['scale']} | {r['split']} | {r['time_limit']:g} | {r['start']} | {r['labels']} | {r['proved_optimal']} | "
+        lines.append(f"| {r['scale']} | {r['split']} | {r['time_limit']:g} | {r['start']} | {r['labels']} | {r['pruned_greedy_kept']} | {r['proved_optimal']} | "
                      f"{r['gap_mean']:.4f} | {r['gap_max']:.4f} | {r['seconds_mean']:.1f} | {r['pruned_greedy_smaller']} | "
                      f"{r['label_over_pruned_greedy']:.4f} |")
     return "\n".join(lines) + "\n"

@@ -97,6 +97,26 @@ def test_seeds_are_blocks_and_pooled_by_instance_with_a_seedless_anchor():
     assert pooled["mean_rel_gap"] == pytest.approx(sum(g) / 3)
 
 
+def test_a_solver_run_at_one_seed_meets_every_training_seed_in_claims_and_table():
+    """SCIP trains nothing: its one run (seed 0) is held against CoPiEr Final of seeds 0 and 1. By hand:
+    SCIP 10, 10; Final seed 0: 9, 11; seed 1: 9, 9 -> seed 0 1 / 0 / 1, seed 1 2 / 0 / 0, pooled g0 win,
+    g1 tie. The table's SCIP cell: (10 - 9) / 9, (10 - 11) / 11, (10 - 9) / 9 twice, n = 4."""
+    d = frame([("copier", "final", 0, "g0", 9.0), ("copier", "final", 0, "g1", 11.0),
+               ("copier", "final", 1, "g0", 9.0), ("copier", "final", 1, "g1", 9.0),
+               ("scip", "scip", 0, "g0", 10.0), ("scip", "scip", 0, "g1", 10.0)])
+    by = {r["seeds"]: r for r in cc.compute(d, "mvc", [FINAL_VS_SCIP])}
+    assert set(by) == {"0", "1", "pooled 0 1"}
+    assert (by["0"]["wins"], by["0"]["ties"], by["0"]["losses"]) == (1, 0, 1)
+    assert (by["1"]["wins"], by["1"]["ties"], by["1"]["losses"]) == (2, 0, 0)
+    assert (by["pooled 0 1"]["wins"], by["pooled 0 1"]["ties"], by["pooled 0 1"]["losses"]) == (1, 1, 0)
+    cell = {r["method"]: r for r in cc.comb_table.compute(d, "mvc")}["SCIP (same node budget)"]
+    assert cell["n"] == 4 and cell["mean"] == pytest.approx((1 / 9 - 1 / 11 + 2 / 9) / 4)
+    # a learned run is never paired across seeds: ILP (DAgger) of seed 0 only meets Final of seed 0 only
+    d2 = pd.concat([d, frame([("single", "ilp", 0, "g0", 10.0), ("single", "ilp", 0, "g1", 10.0)])])
+    cell = {r["method"]: r for r in cc.comb_table.compute(d2, "mvc")}["ILP (DAgger)"]
+    assert cell["n"] == 2 and cell["mean"] == pytest.approx((1 / 9 - 1 / 11) / 2)
+
+
 def test_a_verdict_that_changes_with_the_seed_is_listed_with_each_seeds_verdict():
     # 11 graphs; seed 0: Final lower on all 11 (p = 2 / 2^11: holds); seed 1: lower on 6, higher on 5
     # (not shown); pooled per graph: 6 graphs won on both seeds, 5 split (ties) -> 6 / 5 / 0, p = 2 / 2^6: holds

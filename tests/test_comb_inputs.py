@@ -131,6 +131,31 @@ def test_a_scale_run_alone_gets_the_original_codes_node_budget(scale, budget):
         assert cfg.env.node_budget == 7
 
 
+@pytest.mark.parametrize("scale", ["100-200", "200-300", "300-400", "400-500"])
+def test_figure5_labels_each_scale_by_its_own_rule(scale):
+    """100-200 keeps the settings its committed labels were made with (read from the label files);
+    the larger scales, whose 10 / 20 s labels lost to pruned greedy, get at least 60 / 120 CPU s and a
+    rule that can never lose to it; an explicit value still wins."""
+    from hydra import compose, initialize_config_dir
+
+    from copier_run.cli import CONFIGS
+
+    with initialize_config_dir(CONFIGS, version_base="1.3"):
+        env = compose("config", overrides=["env=mvc", "experiment=mvc_figure5", f"env.scale={scale}"]).env
+        if scale == "100-200":
+            root = Path(__file__).resolve().parent.parent / "results/mvc/100-200/instances_0"
+            made = {split: {(json.loads(f.read_text())["time_limit"], json.loads(f.read_text()).get("start", "none"))
+                            for f in (root / split).glob("*.label.json")} for split in ("labelled", "test")}
+            assert made["labelled"] == {(env.label_time_limit, env.label_start.value)}
+            assert made["test"] == {(env.best_time_limit, env.label_start.value)}
+        else:
+            assert env.label_time_limit >= 60 and env.best_time_limit >= 120
+            assert env.label_start.value in ("best_of", "pruned_greedy")
+        again = compose("config", overrides=["env=mvc", "experiment=mvc_figure5", f"env.scale={scale}",
+                                             "env.label_time_limit=7", "env.label_start=none"]).env
+        assert again.label_time_limit == 7 and again.label_start.value == "none"
+
+
 def test_a_scale_without_a_budget_is_one_line(tmp_path, capsys, monkeypatch):
     r = run_entry(tmp_path / "cwd", ["env=mvc", "env.scale=50-60", f"env.data_dir={tmp_path / 'data'}"],
                   capsys, monkeypatch)

@@ -18,12 +18,12 @@ SCRIPT = ROOT / "scripts" / "mvc_labels.py"
 
 
 def _label(folder: Path, name: str, edges: list[tuple[int, int]], cover: list[int], status: str, gap, seconds: float,
-           limit: float) -> None:
+           limit: float, **extra) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / f"{name}.edgelist").write_text("".join(f"{u} {v}\n" for u, v in edges))
     (folder / f"{name}.label.json").write_text(json.dumps(
         {"graph": name, "cover": cover, "objective": len(cover), "gap": gap, "seconds": seconds, "status": status,
-         "nodes": 1, "time_limit": limit}) + "\n")
+         "nodes": 1, "time_limit": limit, **extra}) + "\n")
 
 
 def _table(results: Path, out: Path) -> subprocess.CompletedProcess:
@@ -54,8 +54,24 @@ def test_labels_table_counts_proved_optima_and_gaps_by_hand(tmp_path):
     # on the star it is {0}: smaller than the label's 3 leaves, ratio 3 / 1
     assert t.loc["validation", "pruned_greedy_smaller"] == 1 and t.loc["validation", "label_over_pruned_greedy"] == 3.0
     assert t.loc["test", "start"] == "none"  # no start key: a label made before starts existed
-    assert ("| 20-40 | test | 20 | none | 2 | 1 | 0.2500 | 0.5000 | 10.1 | 0 | 1.0000 |"
+    assert t.loc["test", "pruned_greedy_kept"] == 0  # no source key: SCIP's cover
+    assert ("| 20-40 | test | 20 | none | 2 | 0 | 1 | 0.2500 | 0.5000 | 10.1 | 0 | 1.0000 |"
             in (tmp_path / "out" / "mvc_labels.md").read_text())
+
+
+def test_labels_table_counts_best_of_labels_that_kept_pruned_greedys_cover(tmp_path):
+    data = tmp_path / "results" / "mvc" / "200-300" / "instances_0"
+    star = [(0, 1), (0, 2), (0, 3)]
+    _label(data / "test", "test_000", star, [0], "timelimit", 1.0, 60.0, 120, start="best_of", source="pruned_greedy",
+           bound=0.5)
+    _label(data / "test", "test_001", star, [0], "optimal", 0.0, 0.2, 120, start="best_of", source="scip", bound=1.0)
+    _label(data / "test", "test_002", star, [0], "optimal", 0.0, 0.2, 20)  # another rule: its own row
+    got = _table(tmp_path / "results", tmp_path / "out")
+    assert got.returncode == 0, got.stderr
+    t = pd.read_csv(tmp_path / "out" / "mvc_labels.csv").set_index("start")
+    assert t.loc["best_of", "labels"] == 2 and t.loc["best_of", "pruned_greedy_kept"] == 1
+    assert t.loc["best_of", "proved_optimal"] == 1 and t.loc["best_of", "gap_max"] == pytest.approx(1.0)
+    assert t.loc["none", "labels"] == 1 and t.loc["none", "pruned_greedy_kept"] == 0
 
 
 def test_labels_table_refuses_a_label_whose_cover_misses_an_edge(tmp_path):
@@ -116,19 +132,53 @@ def test_scip_starts_from_the_cover_it_is_given():
         mvc.solve_scip(G, time_limit=1e-4, start=start[1:] if start else [])
 
 
-def test_labels_from_the_pruned_greedy_start_never_lose_to_it_and_a_changed_start_relabels(tmp_path):
+@pytest.mark.parametrize("rule", ["pruned_greedy", "best_of"])
+def test_labels_made_with_pruned_greedy_never_lose_to_it_and_a_changed_rule_relabels(tmp_path, rule):
     data, results = tmp_path / "data", tmp_path / "runs"
     args = [a for a in TINY_MVC if a != "quiet=true"] + [f"env.data_dir={data}"]
-    ok(run_cli(tmp_path, *args, "method=labels", "env.label_start=pruned_greedy", res=results))
+    ok(run_cli(tmp_path, *args, "method=labels", f"env.label_start={rule}", res=results))
     import networkx as nx
 
     files = sorted(data.glob("*/instances_0/*/*.label.json"))
     assert len(files) == 6
     for f in files:
         lab = json.loads(f.read_text())
-        assert lab["start"] == "pruned_greedy", f
+        assert lab["start"] == rule, f
+        assert ("source" in lab) == (rule == "best_of"), f  # best_of says whose cover the label is
         G = nx.read_edgelist(f.with_name(f.name.removesuffix(".label.json") + ".edgelist"), nodetype=int)
         assert all(u in lab["cover"] or v in lab["cover"] for u, v in G.edges())
         assert lab["objective"] <= len(_greedy_then_pruned(G)), f
     ok(run_cli(tmp_path, *args, "method=labels", res=results))  # env.label_start=none: made again, no start
     assert all("start" not in json.loads(f.read_text()) for f in files)
+
+
+def test_best_of_keeps_the_smaller_cover_and_bounds_it_with_scips_dual_bound(monkeypatch):
+    """SCIP stood in by a fake: on the star 0-{1,2,3} (pruned greedy takes the centre alone), a SCIP
+    stopped at the leaves with dual bound 0.5 loses to pruned greedy's {0}, whose gap against that
+    bound is (1 - 0.5) / 0.5 = 1.0; a SCIP that proved {0} optimal keeps its own cover and gap 0."""
+    import math
+
+    import networkx as nx
+
+    from copier_run.combinatorial import mvc, mvc_run
+
+    G = nx.star_graph(3)
+    G.graph["name"] = "star"
+    stopped = mvc.Solution(frozenset({1, 2, 3}), 3, 7, 1.0, 5.0, "timelimit", 0.5)
+    monkeypatch.setattr(mvc, "solve_scip", lambda *a, **k: stopped)
+    lab = mvc._label_record(G, 1.0, 0, mvc_run.LABEL_RULES["best_of"])
+    assert (lab["cover"], lab["objective"], lab["source"], lab["start"]) == ([0], 1, "pruned_greedy", "best_of")
+    assert lab["gap"] == pytest.approx(1.0) and lab["bound"] == 0.5 and lab["status"] == "timelimit"
+    # no dual bound yet: the floor's cover has no proved gap
+    monkeypatch.setattr(mvc, "solve_scip", lambda *a, **k: mvc.Solution(frozenset({1, 2, 3}), 3, 0, 1.0, math.inf,
+                                                                     "timelimit", -math.inf))
+    lab = mvc._label_record(G, 1.0, 0, mvc_run.LABEL_RULES["best_of"])
+    assert lab["cover"] == [0] and lab["gap"] is None and lab["bound"] is None
+    proved = mvc.Solution(frozenset({0}), 1, 1, 0.1, 0.0, "optimal", 1.0)
+    monkeypatch.setattr(mvc, "solve_scip", lambda *a, **k: proved)
+    lab = mvc._label_record(G, 1.0, 0, mvc_run.LABEL_RULES["best_of"])
+    assert (lab["cover"], lab["source"], lab["gap"]) == ([0], "scip", 0.0)
+    # a rule without a floor keeps SCIP's cover even where pruned greedy is smaller
+    monkeypatch.setattr(mvc, "solve_scip", lambda *a, **k: stopped)
+    lab = mvc._label_record(G, 1.0, 0, mvc_run.LABEL_RULES["none"])
+    assert lab["cover"] == [1, 2, 3] and "source" not in lab and "start" not in lab

@@ -23,8 +23,10 @@ defaults:
 env:
   scale: 100-200
   rounds: 4
-  label_time_limit: 10
-  best_time_limit: 20
+  # per scale (config.MVC_FIGURE5_LABELS): 10 / 20 CPU s from nothing at 100-200; 60 / 120 s, best_of, above
+  label_time_limit: ${mvc_figure5_labels:${.scale},label_time_limit}
+  best_time_limit: ${mvc_figure5_labels:${.scale},best_time_limit}
+  label_start: ${mvc_figure5_labels:${.scale},label_start}
   data_dir: results/mvc
 graph_learner:
   steps_per_round: 300

@@ -231,6 +231,7 @@ class Solution:
     seconds: float
     gap: float  # SCIP's proved relative gap; inf without a solution; 0 when proved optimal
     status: str  # SCIP's status: optimal, nodelimit, timelimit, ...
+    bound: float = -math.inf  # SCIP's dual bound: no cover has fewer vertices
 
 
 def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | None = None,
@@ -261,12 +262,13 @@ def solve_scip(G: nx.Graph, node_limit: int | None = None, time_limit: float | N
     signum = optimize(m)
     if signum is not None:  # stopped by SIGINT/SIGTERM: a truncated cover is never a label or a result
         raise Interrupted(signum)
-    status, nodes, seconds = m.getStatus(), m.getNNodes(), m.getSolvingTime()
+    status, nodes, seconds, bound = m.getStatus(), m.getNNodes(), m.getSolvingTime(), float(m.getDualbound())
+    bound = -math.inf if m.isInfinity(-bound) else bound  # SCIP's -1e20: no bound yet
     if m.getNSols() == 0:
-        return Solution(None, None, nodes, seconds, math.inf, status)
+        return Solution(None, None, nodes, seconds, math.inf, status, bound)
     sol = m.getBestSol()
     cover = check_cover(G, {v for v, var in x.items() if m.getSolVal(sol, var) > 0.5})
-    return Solution(cover, len(cover), nodes, seconds, float(m.getGap()), status)
+    return Solution(cover, len(cover), nodes, seconds, float(m.getGap()), status, bound)
 
 
 # ---------------------------------------------------------------- labels and solution files
@@ -278,34 +280,63 @@ def label_path(graph_path: str | os.PathLike) -> Path:
     return graph_path.with_name(_graph_name(graph_path) + LABEL_SUFFIX)
 
 
-def label_graphs(paths: Sequence[str | os.PathLike], time_limit: float, seed: int = 0,
-                 start: tuple[str, Callable[[nx.Graph], list[int]]] | None = None) -> list[Path]:
-    """Label each graph with SCIP's best cover within `time_limit` seconds; return the label paths.
+@dataclass(frozen=True)
+class LabelRule:
+    """How a label is made. ``name`` is recorded in the label (its "start"); ``start`` gives a cover
+    SCIP starts from (its first incumbent, so the label is never larger), ``floor`` a cover that
+    replaces SCIP's when it is smaller (SCIP searches unsteered; the label is the better of the two).
+    Both are functions of the graph, module-level so that labelling processes can pickle them."""
 
-    Writes ``<name>.label.json`` = {graph, cover (sorted), objective, gap, seconds, status,
-    nodes, time_limit, start} atomically. ``start`` = (name, cover of a graph): SCIP starts from
-    that cover (so no label is larger than it); None starts from nothing (``start`` "none"). A graph
-    whose label exists is skipped after re-checking that label (`read_label`), so a killed labelling
-    resumes where it stopped; a label made with another time limit or start is solved again (a label
-    is a function of its graph, limit and start). Used for the labelled split (the paper's expert:
-    Gurobi, 1 h) and for the test set's best-known objectives with a longer limit. Raises
-    RuntimeError if SCIP finds no cover in time.
+    name: str = "none"
+    start: Callable[[nx.Graph], list[int]] | None = None
+    floor: Callable[[nx.Graph], list[int]] | None = None
+
+
+def proved_gap(objective: int, bound: float) -> float | None:
+    """SCIP's relative gap |primal - dual| / min(|primal|, |dual|) of a cover against a dual bound;
+    None (unbounded) when the bound is not positive."""
+    return (objective - bound) / min(objective, bound) if bound > 0 else None
+
+
+def _label_record(G: nx.Graph, time_limit: float, seed: int, rule: LabelRule) -> dict:
+    s = solve_scip(G, time_limit=time_limit, seed=seed, start=rule.start(G) if rule.start else None)
+    if s.cover is None:
+        raise RuntimeError(f"graph {_name(G)}: SCIP found no cover within {time_limit} s")
+    cover, source = s.cover, "scip"
+    if rule.floor is not None:
+        other = check_cover(G, rule.floor(G))
+        if len(other) < len(cover):
+            cover, source = other, rule.floor.__name__
+    # SCIP's own gap for its cover; for the floor's, the same measure against SCIP's dual bound
+    gap = (s.gap if math.isfinite(s.gap) else None) if source == "scip" else proved_gap(len(cover), s.bound)
+    return {"graph": _name(G), "cover": sorted(cover), "objective": len(cover), "gap": gap, "seconds": s.seconds,
+            "status": s.status, "nodes": s.nodes, "time_limit": time_limit,
+            **({"start": rule.name} if rule.name != "none" else {}),
+            **({"source": source, "bound": s.bound if math.isfinite(s.bound) else None} if rule.floor is not None else {})}
+
+
+def label_graphs(paths: Sequence[str | os.PathLike], time_limit: float, seed: int = 0,
+                 rule: LabelRule = LabelRule()) -> list[Path]:
+    """Label each graph with SCIP's best cover within `time_limit` seconds, made by `rule`; return
+    the label paths.
+
+    Writes ``<name>.label.json`` = {graph, cover (sorted), objective, gap, seconds, status, nodes,
+    time_limit, start (the rule's name, absent for "none"), and with a floor: source (whose cover,
+    "scip" or the floor's name) and bound (SCIP's dual bound)} atomically. A graph whose label
+    exists is skipped after re-checking that label (`read_label`), so a killed labelling resumes
+    where it stopped; a label made with another time limit or rule is solved again (a label is a
+    function of its graph, limit and rule). Used for the labelled split (the paper's expert: Gurobi,
+    1 h) and for the test set's best-known objectives with a longer limit. Raises RuntimeError if
+    SCIP finds no cover in time.
     """
-    name = start[0] if start else "none"
     out = []
     for gp in map(Path, paths):
         lp = label_path(gp)
         G = read_graph(gp)
-        if label_is_current(lp, time_limit, name):
+        if label_is_current(lp, time_limit, rule.name):
             read_label(lp, G)
         else:
-            s = solve_scip(G, time_limit=time_limit, seed=seed, start=start[1](G) if start else None)
-            if s.cover is None:
-                raise RuntimeError(f"graph {_name(G)}: SCIP found no cover within {time_limit} s")
-            record = {"graph": _name(G), "cover": sorted(s.cover), "objective": s.objective,
-                      "gap": s.gap if math.isfinite(s.gap) else None, "seconds": s.seconds, "status": s.status, "nodes": s.nodes,
-                      "time_limit": time_limit, **({"start": name} if start else {})}
-            atomic_write_text(lp, json.dumps(record) + "\n")
+            atomic_write_text(lp, json.dumps(_label_record(G, time_limit, seed, rule)) + "\n")
         out.append(lp)
     return out
 

@@ -187,25 +187,27 @@ def pruned_greedy(G: nx.Graph) -> list[int]:
     return prune_redundant(G, greedy_max_degree(G))
 
 
-#: env.label_start -> what SCIP starts a label from (mvc.label_graphs); "none": from nothing
-LABEL_STARTS = {"none": None, "pruned_greedy": ("pruned_greedy", pruned_greedy)}
+#: env.label_start -> how a label is made (mvc.label_graphs): SCIP from nothing, from the pruned
+#: greedy cover, or from nothing and then the better of its cover and the pruned greedy one
+LABEL_RULES = {"none": mvc.LabelRule(), "pruned_greedy": mvc.LabelRule("pruned_greedy", start=pruned_greedy),
+               "best_of": mvc.LabelRule("best_of", floor=pruned_greedy)}
 
 
 def labels(graphs: list[Graph], time_limit: float, seed: int, jobs: int = 1,
            start: str = "none") -> list[tuple[Graph, list[int], dict]]:
-    """(graph, cover, label) per graph: SCIP's best cover within the limit from ``start`` (a
-    LABEL_STARTS name), cached beside the graph.
+    """(graph, cover, label) per graph: the label within the limit made by ``start`` (a LABEL_RULES
+    name), cached beside the graph.
 
     Missing labels are solved in ``jobs`` processes at once (one single-threaded SCIP each); every
     graph has its own label file, so the processes never write the same file.
     """
-    how = LABEL_STARTS[start]
+    rule = LABEL_RULES[start]
     missing = [g.path for g in graphs if not mvc.label_is_current(mvc.label_path(g.path), time_limit, start)]
     if jobs > 1 and len(missing) > 1:
         from joblib import Parallel, delayed
 
-        Parallel(n_jobs=jobs)(delayed(mvc.label_graphs)([p], time_limit, seed, how) for p in missing)
-    mvc.label_graphs([g.path for g in graphs], time_limit, seed, how)  # re-checks every label, solves none left
+        Parallel(n_jobs=jobs)(delayed(mvc.label_graphs)([p], time_limit, seed, rule) for p in missing)
+    mvc.label_graphs([g.path for g in graphs], time_limit, seed, rule)  # re-checks every label, solves none left
     out = []
     for g in graphs:
         lab = mvc.read_label(mvc.label_path(g.path), g.G)
