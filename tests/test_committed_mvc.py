@@ -19,11 +19,16 @@ RUNS = RESULTS / "mvc" / "100-200"
 METHODS = ("copier", "single", "retrospective", "oracle", "scip", "approx", "greedy", "greedy_pruned")
 
 
-def _plan(method: str):
+#: the training seeds whose copier round-0 models are committed (each seed's round 1 is re-run from them)
+MODEL_SEEDS = sorted(int(p.parent.parent.name.removeprefix("seed_").removesuffix(".models"))
+                     for p in (RUNS / "copier").glob("seed_*.models/round_0/COMPLETE"))
+
+
+def _plan(method: str, seed: int = 0):
     from copier_run.combinatorial.mvc_run import make_mvc_plan
     from copier_run.config import load_saved
 
-    stem = RUNS / method / "seed_0"
+    stem = RUNS / method / f"seed_{seed}"
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
     cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(RESULTS / "mvc")  # the committed instances, wherever the clone is
@@ -32,13 +37,16 @@ def _plan(method: str):
 
 def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes():
     for method in METHODS:
-        plan, rows = _plan(method)
-        env = plan.cfg.env
-        assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (15, 60, 30, 45)
-        assert env.rounds == 4 and env.node_budget == 100
-        test = rows[rows["split"] == "test"]
-        assert test["graph"].nunique() == 45, method
-        assert test["objective"].notna().all(), method
+        seeds = sorted(int(p.stem.removeprefix("seed_")) for p in (RUNS / method).glob("seed_*.json"))
+        assert 0 in seeds, method
+        for seed in seeds:  # every committed training seed of a learned method, on the same graphs
+            plan, rows = _plan(method, seed)
+            env = plan.cfg.env
+            assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (15, 60, 30, 45)
+            assert env.rounds == 4 and env.node_budget == 100 and env.instance_seed == 0 and plan.cfg.seed == seed
+            test = rows[rows["split"] == "test"]
+            assert test["graph"].nunique() == 45, (method, seed)
+            assert test["objective"].notna().all(), (method, seed)
 
 
 def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
@@ -74,12 +82,13 @@ def test_committed_baseline_rows_are_what_the_code_solves(method, n):
         assert (r.objective, r.nodes) == (test.loc[g.name, "objective"], test.loc[g.name, "nodes"]), g.name
 
 
-def test_committed_copier_round_1_starts_as_the_round_0_models_solve():
+@pytest.mark.parametrize("seed", MODEL_SEEDS)
+def test_committed_copier_round_1_starts_as_the_round_0_models_solve(seed):
     from copier_run.combinatorial import instances as instlib
     from copier_run.combinatorial.experiment import models_dir
     from copier_run.combinatorial.mvc_run import MVC
 
-    plan, rows = _plan("copier")
+    plan, rows = _plan("copier", seed)
     views = [MVC.view(plan, name) for name in ("graph", "ilp")]
     for v in views:
         v.load(models_dir(plan, 0) / f"{v.name}.pt")

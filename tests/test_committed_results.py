@@ -210,11 +210,11 @@ def test_every_committed_combinatorial_run_is_what_its_make_target_composes_now(
     from copier_run.precheck import plan_job
 
     monkeypatch.chdir(ROOT)  # the configs' results_dir and data_dir are relative to the clone
-    methods = sorted(p.parent.name for p in (ROOT / folder).glob("*/seed_0.yaml"))
-    assert len(methods) >= 6, methods
-    for method in methods:
+    runs = sorted((p.parent.name, int(p.stem.split("_")[1])) for p in (ROOT / folder).glob("*/seed_*.yaml"))
+    assert len({m for m, s in runs if s == 0}) >= 6, runs
+    for method, seed in runs:  # the training seeds too (make reproduce-mvc's MVC_SEEDS)
         if method == "gurobi" and importlib.util.find_spec("gurobipy") is None:
             continue  # the make targets add gurobi only where gurobipy is installed (Makefile: PATH_ALL, MVC_ALL)
-        problem, plan = plan_job(CONFIGS, [*args, f"method={method}"])
+        problem, plan = plan_job(CONFIGS, [*args, f"method={method}", f"seed={seed}"])
         assert problem is None, problem
-        assert record_diffs(plan) == [], (folder, method)
+        assert record_diffs(plan) == [], (folder, method, seed)
