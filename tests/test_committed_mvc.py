@@ -120,3 +120,21 @@ def test_the_graph_views_validation_score_is_its_solves_on_the_validation_graphs
         ratios.append(len(cover) / label.objective)
     assert len(ratios) == 30
     assert view.learner.validation_ratio() == pytest.approx(sum(ratios) / 30, abs=1e-12)
+
+
+@pytest.mark.xfail(strict=True, reason="finding (docs/mvc.md, 'What the training seeds show'): at seed 1 model "
+                                       "selection kept both views' round-0 networks in every round, so CoPiEr built "
+                                       "the covers non-CoPiEr built")
+def test_co_training_changes_some_views_covers_on_every_committed_seed():
+    # CoPiEr's point: each view learns from the other's better covers. Where a seed's co-trained views
+    # build exactly the covers the views trained alone build (non-CoPiEr's), the exchange changed nothing.
+    seeds = sorted(int(p.stem.removeprefix("seed_")) for p in (RUNS / "copier").glob("seed_*.json"))
+    assert len(seeds) == 3, seeds
+    changed = {}
+    for seed in seeds:
+        (_, co), (_, alone) = _plan("copier", seed), _plan("single", seed)
+        pick = lambda d: d[(d["split"] == "test") & d["method"].isin(["graph", "ilp"])].set_index(["graph", "method"])
+        a, b = pick(co)["objective"], pick(alone)["objective"]
+        assert len(a) == len(b) == 90
+        changed[seed] = int((a != b.reindex(a.index)).sum())
+    assert all(changed.values()), changed
