@@ -5,12 +5,13 @@
 # chosen on 100-200's validation graphs (the paper tuned on the smallest scale only).
 #   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=labels     # labels first
 #   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
-# (`make reproduce-mvc` runs 100-200, labels first, and adds gurobi when gurobipy is installed; the other
-# scales wait for label limits whose labels beat pruned greedy: docs/mvc.md.)
+# (`make reproduce-mvc` runs the four scales, labels first, adds gurobi when gurobipy is installed, then
+# 100-200's training seeds 1 and 2 of the learned methods.)
 # Departures from the defaults, for time (the wall times measured: docs/mvc.md, "The committed reproduction"):
-# - labels: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults 60 / 120),
-#   (their proved gaps and the pruned-greedy anchor: results/tables/mvc_labels.md; too short for the
-#   larger scales, whose labels then lose to pruned greedy: docs/mvc.md);
+# - labels at 100-200: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults
+#   60 / 120; their proved gaps and the pruned-greedy anchor: results/tables/mvc_labels.md); too short
+#   for the larger scales, whose labels then lose to pruned greedy, so those keep 60 / 120 s with
+#   env.label_start=best_of (config.MVC_FIGURE5_LABELS, docs/mvc.md);
 # - S2V-DQN: 300 DQN updates per round (default 2000), epsilon annealed over the run's 1200 updates
 #   (default 10000); with model selection every 50 updates on the 30 validation graphs (s2v.yaml).
 #   Measured (method=single's training, one core): round 0 (800 cloning steps) 80-140 s, a DQN round
