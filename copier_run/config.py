@@ -194,6 +194,7 @@ class S2VConfig:
     grad_clip: float = 10.0  # max gradient norm per update (0 = off)
     steps_per_round: int = 2000  # DQN updates per co-training round
     bc_steps: int = 500  # gradient steps of behaviour cloning on the labelled covers (round 0)
+    round_bc_steps: int = 0  # behaviour cloning steps on every demonstration so far, before each round's DQN (0 = none)
 
 
 @dataclass
@@ -206,6 +207,7 @@ class RankNetConfig:
     patience: int = 5  # early stopping on the validation graphs' pairs
     beta: float = 0.3  # DAgger: probability of the oracle's choice after the first pass
     passes: int = 2  # DAgger passes per round
+    keep_start: bool = True  # the model a round starts from competes in the round's model selection
 
 
 @dataclass

@@ -144,8 +144,8 @@ def _val_pairs() -> nodesel.PairExamples:
     return nodesel.PairExamples(good, other, np.zeros(10, np.int64), np.zeros(10, np.int64))
 
 
-def _view() -> BnbView:
-    cfg = SimpleNamespace(hidden=[4], learning_rate=1e-3, epochs=1, patience=1, beta=0.3, passes=2)
+def _view(keep_start: bool = True) -> BnbView:
+    cfg = SimpleNamespace(hidden=[4], learning_rate=1e-3, epochs=1, patience=1, beta=0.3, passes=2, keep_start=keep_start)
     return BnbView("ilp", cfg, 0, 10, build=lambda inst: None, to_target=lambda inst, s: {}, decode=None)
 
 
@@ -167,6 +167,17 @@ def test_a_round_whose_training_hurts_keeps_the_model_it_started_from(monkeypatc
     view.train([("g", None)])
     assert view.model is on_f0
     assert view.selection[-1] == {"accuracy": [0.8, 0.3, 0.2], "kept": 0, "start_kept": True}
+
+
+def test_without_keep_start_a_round_keeps_its_best_pass_even_when_the_start_was_better(monkeypatch):
+    val = _val_pairs()
+    on_f0, on_f1, against_f0 = Scorer([1, 0, 0]), Scorer([0, 1, 0]), Scorer([-1, 0, 0])
+    view = _view(keep_start=False)
+    view.model, view.val_examples = on_f0, val  # 8 of 10 pairs; the passes get 3 and 2 (by hand, above)
+    monkeypatch.setattr(nodesel, "dagger", _fake_dagger([on_f1, against_f0], val))
+    view.train([("g", None)])
+    assert view.model is on_f1
+    assert view.selection[-1] == {"accuracy": [0.3, 0.2], "kept": 0, "start_kept": False}
 
 
 def test_a_round_that_helps_keeps_its_best_pass_not_merely_its_last(monkeypatch):
@@ -195,7 +206,7 @@ def test_selection_on_real_dagger_never_leaves_the_view_worse_on_its_validation_
 
     # graphs 0 and 4 need 14 and 17 nodes, 2 needs 5 (measured): each solve branches, so each has pairs
     graphs = [Graph(f"g{i}", Path(f"g{i}"), mvc.make_graph(i, 60, 60)) for i in (0, 4, 2)]
-    cfg = SimpleNamespace(hidden=[16], learning_rate=1e-3, epochs=5, patience=2, beta=0.3, passes=2)
+    cfg = SimpleNamespace(hidden=[16], learning_rate=1e-3, epochs=5, patience=2, beta=0.3, passes=2, keep_start=True)
     view = IlpView(cfg, 0, 10)
     labels = [(g, greedy_max_degree(g.G)) for g in graphs]  # any cover is a target the oracle can aim at
     view.set_validation(labels[2:])

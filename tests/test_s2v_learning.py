@@ -10,6 +10,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from copier_run.combinatorial.cotrain import Result
 from copier_run.combinatorial.mvc_views import Graph, GraphView
 
 
@@ -125,6 +126,28 @@ def test_a_round_that_would_hurt_keeps_the_network_it_started_from():
     assert len(scores) == 4 and min(scores[1:]) > scores[0], scores
 
 
+@pytest.mark.parametrize("round_bc_steps", [0, 300])
+def test_a_received_cover_moves_the_network_only_through_round_cloning(round_bc_steps):
+    # No DQN updates and no round-0 cloning: the round's cloning on the received covers is the only
+    # way the network can change. The covers are SCIP's optima of the validation graphs themselves,
+    # so cloning them must bring the view near 1 (the untrained network: about 1.3-1.8 here).
+    graphs = as_graphs(er_graphs(8, 7), "g")
+    optima = [optimum(g.G) for g in graphs]
+    cfg = shipped(steps_per_round=0, bc_steps=0, select_every=50)
+    view = GraphView(cfg, 0, 0, 0, round_bc_steps)
+    view.set_validation([(g, sorted(c)) for g, c in zip(graphs, optima)])
+    start = {k: v.clone() for k, v in view.learner.net.state_dict().items()}
+    before = ratio(view, graphs, optima)
+    demos = [(g, Result(g.name, "ilp", float(len(c)), sorted(c))) for g, c in zip(graphs, optima)]
+    view.learn(demos, 1, graphs)
+    after = ratio(view, graphs, optima)
+    unchanged = all(torch.equal(start[k], v) for k, v in view.learner.net.state_dict().items())
+    if round_bc_steps:
+        assert not unchanged and after < before and after <= 1.05, (before, after)
+    else:
+        assert unchanged and after == before
+
+
 def test_every_graph_learner_key_reaches_the_learner():
     from dataclasses import fields
 
@@ -136,9 +159,11 @@ def test_every_graph_learner_key_reaches_the_learner():
     for f in fields(Schema):  # a value no default has: each key must arrive as itself
         v = cfg[f.name]
         changed[f.name] = "unit" if f.name == "msg_scale" else (v + 7 if isinstance(v, int) else v / 3 + 0.01)
-    view = GraphView(OmegaConf.create(changed), 5, changed["steps_per_round"], changed["bc_steps"])
+    view = GraphView(OmegaConf.create(changed), 5, changed["steps_per_round"], changed["bc_steps"],
+                     changed["round_bc_steps"])
     got = {**view.learner.config.__dict__, "learning_rate": view.learner.config.lr,
-           "steps_per_round": view.steps_per_round, "bc_steps": view.bc_steps}
+           "steps_per_round": view.steps_per_round, "bc_steps": view.bc_steps,
+           "round_bc_steps": view.round_bc_steps}
     for key, value in changed.items():
         assert got[key] == value, key
     assert view.learner.config.seed == 5

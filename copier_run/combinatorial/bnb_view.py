@@ -58,7 +58,7 @@ class BnbView:
                              extra_features=self.extra_features, val_examples=self.val_examples)
         if out is None:  # every solve ended at the root (tiny instances): nothing to rank, keep the model
             return
-        start = [self.model] if self.model is not None else []
+        start = [self.model] if self.model is not None and self.cfg.keep_start else []
         kept, accuracy = select_model(start + list(out.models), out.val_examples)
         self.selection.append({"accuracy": accuracy, "kept": kept, "start_kept": bool(start) and kept == 0})
         self.model = (start + list(out.models))[kept]

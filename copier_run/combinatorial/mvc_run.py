@@ -79,7 +79,7 @@ S2V_INT_RANGES = (("embed_dim", 1, 4096), ("rounds", 1, 50), ("reg_hidden", 1, 4
                   ("demo_batch_size", 0, 10**6), ("n_step", 1, 1000), ("target_every", 1, 10**9),
                   ("eps_steps", 1, 10**9), ("buffer_size", 1, 10**9), ("warmup_episodes", 0, 10**7),
                   ("play_every", 1, 10**9), ("play_episodes", 0, 10**6), ("select_every", 0, 10**9),
-                  ("steps_per_round", 0, 10**9), ("bc_steps", 0, 10**6))
+                  ("steps_per_round", 0, 10**9), ("bc_steps", 0, 10**6), ("round_bc_steps", 0, 10**6))
 #: graph_learner floats: epsilon is a probability; the learning rate must be > 0 (checked beside)
 S2V_FLOAT_RANGES = (("eps_start", 0.0, 1.0), ("eps_end", 0.0, 1.0), ("learning_rate", 0.0, 1.0),
                     ("margin", 0.0, 1e6), ("demo_c", 0.0, 1e6), ("demo_decay", 0.0, 1e6), ("bc_lr", 0.0, 1.0),
@@ -236,7 +236,7 @@ class MvcProblem:
         cfg = plan.cfg
         if name == "graph":
             gl = cfg.graph_learner
-            return GraphView(gl, cfg.seed, gl.steps_per_round, gl.bc_steps)
+            return GraphView(gl, cfg.seed, gl.steps_per_round, gl.bc_steps, gl.round_bc_steps)
         return IlpView(cfg.ilp_learner, cfg.seed, cfg.env.node_budget)
 
     def baseline(self, plan: CombPlan, g: Graph) -> Result:

@@ -46,13 +46,13 @@ def checked(inst: Graph, method: str, cover, nodes: int, seconds: float) -> Resu
 class GraphView:
     name = "graph"
 
-    def __init__(self, cfg, seed: int, steps_per_round: int, bc_steps: int):
+    def __init__(self, cfg, seed: int, steps_per_round: int, bc_steps: int, round_bc_steps: int = 0):
         from copier_run.combinatorial import s2v
 
-        # every graph_learner key but the two round budgets is the learner's, under its name (lr: learning_rate)
+        # every graph_learner key but the three budgets is the learner's, under its name (lr: learning_rate)
         keys = {f.name for f in fields(s2v.S2VConfig)} - {"lr", "gamma", "seed"}
         self.learner = s2v.S2VLearner(s2v.S2VConfig(lr=cfg.learning_rate, seed=seed, **{k: cfg[k] for k in keys}))
-        self.steps_per_round, self.bc_steps = steps_per_round, bc_steps
+        self.steps_per_round, self.bc_steps, self.round_bc_steps = steps_per_round, bc_steps, round_bc_steps
         self.graphs: list[nx.Graph] = []  # every graph seen in training (RL episodes draw from them)
 
     def set_validation(self, pairs: list[tuple[Graph, list[int]]]) -> None:
@@ -73,9 +73,19 @@ class GraphView:
         return checked(inst, self.name, set(order), 0, time.perf_counter() - tick)
 
     def learn(self, demos: list[tuple[Graph, Result]], k: int, instances: list[Graph]) -> None:
+        """The round's demonstrations join the buffer; ``round_bc_steps`` of cloning on every demonstration
+        so far, then ``steps_per_round`` DQN updates on every graph seen, each step keeping the better
+        network on validation.
+
+        Why cloning again: DQN's checkpoints from a cloned network all scored worse on validation than it
+        (every committed 100-200 seed), so the kept network stayed the round-0 clone and a demonstration,
+        reaching the network only through DQfD's margin term, changed nothing. Cloning is how a received
+        cover can move the policy, as the labelled covers did in round 0."""
         for inst, d in demos:
             self.learner.add_demonstrations(inst.G, d.solution)
         self.graphs += [i.G for i in instances]
+        if self.round_bc_steps and self.learner.demos:
+            self.learner.pretrain(self.round_bc_steps)
         if self.graphs and self.steps_per_round:
             self.learner.train(self.graphs, self.steps_per_round, k)
 
