@@ -91,6 +91,7 @@ def test_the_default_exchange_still_composes_for_the_combinatorial_families(tmp_
     ("eps_start", "2", "2"),  # epsilon is a probability
     ("eps_end", "1.5", "1.5"),
     ("learning_rate", "2", "2"),  # an Adam step above 1 is a typo
+    ("round_bc_steps", "-1", "-1"),  # a count of cloning steps
 ])
 def test_graph_learner_values_out_of_range_are_refused(tmp_path, capsys, monkeypatch, key, value, shown):
     args = ["env=mvc", f"graph_learner.{key}={value}", f"env.data_dir={tmp_path / 'data'}"]

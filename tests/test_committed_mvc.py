@@ -124,7 +124,8 @@ def test_the_graph_views_validation_score_is_its_solves_on_the_validation_graphs
 
 @pytest.mark.xfail(strict=True, reason="finding (docs/mvc.md, 'What the training seeds show'): at seed 1 model "
                                        "selection kept both views' round-0 networks in every round, so CoPiEr built "
-                                       "the covers non-CoPiEr built")
+                                       "the covers non-CoPiEr built; the fix measured there (graph_learner.round_bc_steps, "
+                                       "ilp_learner.keep_start=false) awaits the re-runs that adopt it")
 def test_co_training_changes_some_views_covers_on_every_committed_seed():
     # CoPiEr's point: each view learns from the other's better covers. Where a seed's co-trained views
     # build exactly the covers the views trained alone build (non-CoPiEr's), the exchange changed nothing.

@@ -13,8 +13,10 @@ validation instances' oracle pairs best (:func:`select_model`: the share of pair
 scores above the other; ties go to the later candidate). Those pairs are collected once per run,
 so this costs one forward pass per candidate; budgeted solves of the validation instances would be
 the real objective but cost about 5 s each at 100-200 nodes (150 s per candidate for 30 graphs).
-The starting model is a candidate, so a round never makes the view worse on validation by this
-measure. Without validation pairs (``env.sizes.validation=0``) the last pass's model is kept.
+The starting model is a candidate (``keep_start``, the default), so a round never makes the view
+worse on validation by this measure; ``keep_start=false`` leaves only the round's passes, each
+trained on every demonstration so far (as the authors' code retrained its ranker each round).
+Without validation pairs (``env.sizes.validation=0``) the last pass's model is kept.
 """
 
 from __future__ import annotations

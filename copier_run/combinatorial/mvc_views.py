@@ -77,10 +77,10 @@ class GraphView:
         so far, then ``steps_per_round`` DQN updates on every graph seen, each step keeping the better
         network on validation.
 
-        Why cloning again: DQN's checkpoints from a cloned network all scored worse on validation than it
-        (every committed 100-200 seed), so the kept network stayed the round-0 clone and a demonstration,
-        reaching the network only through DQfD's margin term, changed nothing. Cloning is how a received
-        cover can move the policy, as the labelled covers did in round 0."""
+        Why cloning again: at 100-200, seed 1, every DQN checkpoint of every round scored worse on
+        validation than the round-0 clone, so the clone was kept throughout and the received covers,
+        which reach the network only through DQfD's margin term, changed nothing. Cloning is how a
+        received cover can move the kept policy, as the labelled covers did in round 0."""
         for inst, d in demos:
             self.learner.add_demonstrations(inst.G, d.solution)
         self.graphs += [i.G for i in instances]
