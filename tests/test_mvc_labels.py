@@ -182,3 +182,32 @@ def test_best_of_keeps_the_smaller_cover_and_bounds_it_with_scips_dual_bound(mon
     monkeypatch.setattr(mvc, "solve_scip", lambda *a, **k: stopped)
     lab = mvc._label_record(G, 1.0, 0, mvc_run.LABEL_RULES["none"])
     assert lab["cover"] == [1, 2, 3] and "source" not in lab and "start" not in lab
+
+
+#: the committed label folders (results/mvc/<scale>/instances_0) with every split labelled
+COMMITTED = sorted(p for p in (ROOT / "results" / "mvc").glob("*/instances_0")
+                   if all(any((p / s).glob("*.label.json")) for s in ("labelled", "validation", "test")))
+
+
+@pytest.mark.parametrize("folder", COMMITTED, ids=lambda p: p.parent.name)
+def test_committed_labels_are_covers_made_by_their_scales_rule_and_limits(folder):
+    # Each committed scale's labels: every split fully labelled, each label a cover of its graph (edges
+    # read here), made with the limits and rule experiment=mvc_figure5 gives the scale, and under
+    # best_of never larger than pruned greedy (written above, apart from the code's).
+    import networkx as nx
+
+    from copier_run.config import MVC_FIGURE5_LABELS
+
+    label_s, best_s, rule = MVC_FIGURE5_LABELS[folder.parent.name]
+    for split, count in (("labelled", 15), ("validation", 30), ("test", 45)):
+        files = sorted((folder / split).glob("*.label.json"))
+        assert len(files) == count == len(list((folder / split).glob("*.edgelist"))), split
+        for f in files:
+            lab = json.loads(f.read_text())
+            G = nx.read_edgelist(f.with_name(f.name.removesuffix(".label.json") + ".edgelist"), nodetype=int)
+            assert all(u in lab["cover"] or v in lab["cover"] for u, v in G.edges()), f
+            assert lab["objective"] == len(set(lab["cover"])), f
+            assert lab["time_limit"] == (best_s if split == "test" else label_s), f
+            assert lab.get("start", "none") == rule, f
+            if rule == "best_of":
+                assert lab["objective"] <= len(_greedy_then_pruned(G)), f
