@@ -130,7 +130,7 @@ def test_a_round_that_would_hurt_keeps_the_network_it_started_from():
 def test_a_received_cover_moves_the_network_only_through_round_cloning(round_bc_steps):
     # No DQN updates and no round-0 cloning: the round's cloning on the received covers is the only
     # way the network can change. The covers are SCIP's optima of the validation graphs themselves,
-    # so cloning them must bring the view near 1 (the untrained network: about 1.3-1.8 here).
+    # so cloning them must bring the view near 1 (measured: 1.68 untrained, 1.00 after 300 steps).
     graphs = as_graphs(er_graphs(8, 7), "g")
     optima = [optimum(g.G) for g in graphs]
     cfg = shipped(steps_per_round=0, bc_steps=0, select_every=50)
