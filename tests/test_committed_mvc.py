@@ -88,8 +88,8 @@ def test_docs_mvc_page_copies_the_generated_mvc_tables():
 def test_committed_baseline_rows_are_what_the_code_solves(method, n, scale):
     from copier_run.combinatorial.mvc_run import MVC
 
-    if scale != "100-200":
-        n = min(n, 45 if method in ("approx", "greedy", "greedy_pruned") else 1)  # a larger budgeted solve is slower
+    if scale != "100-200" and method in ("scip", "oracle"):
+        n = 1  # a larger scale's budgeted solve is slower; the greedy baselines stay at all 45
     plan, rows = _plan(method, 0, scale)
     graphs = MVC.instances(plan)["test"][:n]
     test = rows[(rows["split"] == "test") & (rows["method"] == method)].set_index("graph")
