@@ -232,13 +232,22 @@ def test_mvc_signal_is_one_line_and_marked_interrupted(mvc_runs, name, signum):
     meta = out["meta"][name]
     assert meta["status"] == "interrupted" and meta["signal"] == signal.Signals(signum).name, meta
     assert meta["where"] == m.group(2), meta
+    # the stopped launch's seconds are written with its status: it ran round 0 and round 1's solves
+    assert [set(a) for a in meta["attempts"]] == [{"started", "seconds"}] and meta["attempts"][0]["seconds"] > 0, meta
+    assert meta["started"] == meta["attempts"][0]["started"] and "wall_time_s" not in meta, meta
 
 
 def test_mvc_sigint_rerun_resumes_to_the_uninterrupted_csv(mvc_runs):
     out, stem = mvc_runs
     ok(out["reruns"]["sigint"])
-    assert status(stem("sigint"))["status"] == "complete"
+    first, done = out["meta"]["sigint"], status(stem("sigint"))
+    assert done["status"] == "complete"
     assert table(stem("sigint")) == table(stem("ref"))
+    # wall_time_s counts both launches: the interrupted one as it was recorded, then the rerun
+    assert len(done["attempts"]) == 2 and done["attempts"][0] == first["attempts"][0], done
+    assert done["started"] == first["started"] and done["attempts"][1]["started"] > first["started"], done
+    a, b = (x["seconds"] for x in done["attempts"])
+    assert a > 0 and b > 0 and abs(done["wall_time_s"] - (a + b)) <= 0.011, done
 
 
 def test_a_full_disk_is_one_line_naming_the_file_failed_and_a_rerun_completes(mvc_runs):

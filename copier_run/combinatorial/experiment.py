@@ -309,13 +309,28 @@ def label_all(plan: CombPlan) -> str:
     return "done"
 
 
-def _status(meta_path: Path) -> str | None:
-    """The run's recorded status (None: no metadata, or unreadable: train rewrites it on resume)."""
+def _read_meta(meta_path: Path) -> dict:
+    """The run's metadata as recorded ({}: none, or unreadable: train rewrites it on resume)."""
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        return None
-    return meta.get("status") if isinstance(meta, dict) else None
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def _status(meta_path: Path) -> str | None:
+    """The run's recorded status (None: no metadata, or unreadable: train rewrites it on resume)."""
+    return _read_meta(meta_path).get("status")
+
+
+def _earlier_attempts(meta_path: Path) -> list[dict]:
+    """The launches before this one of a run being resumed, each ``{"started", "seconds"}``: the
+    seconds it had run when it last wrote its metadata (its stop, or for a killed launch the end of
+    its last round); none when the metadata is missing or unreadable."""
+    attempts = _read_meta(meta_path).get("attempts")
+    ok = isinstance(attempts, list) and all(isinstance(a, dict) and isinstance(a.get("seconds"), (int, float))
+                                            for a in attempts)
+    return list(attempts) if ok else []
 
 
 def finished(plan: CombPlan, meta_path: Path) -> bool:
@@ -363,6 +378,12 @@ class _At:
         self.where = "while the instances are generated and labelled"
         self.then = "resume (the labels already written are kept)"
         self.writing: Path = meta_path  # the record being written (a write error names it)
+        self.t0 = time.perf_counter()  # this launch's start: its entry in the metadata's attempts
+
+    def clock(self) -> None:
+        """This launch's seconds so far into its entry of the metadata's ``attempts``."""
+        if self.meta is not None and self.meta.get("attempts"):
+            self.meta["attempts"][-1]["seconds"] = round(time.perf_counter() - self.t0, 2)
 
     def __call__(self, where: str, then: str) -> None:
         self.where, self.then = where, then
@@ -374,6 +395,7 @@ class _At:
         metadata can be written at all."""
         if self.meta is None:
             return
+        self.clock()
         self.meta.update(fields)
         try:
             write_json(self.meta_path, self.meta)
@@ -419,13 +441,16 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
 
     cfg, env, problem = plan.cfg, plan.cfg.env, plan.problem
     th.set_num_threads(cfg.torch_threads)
-    t0 = time.perf_counter()
+    t0 = at.t0 = time.perf_counter()
     with signals.critical():
         at.writing = cfg_path
         write_text(cfg_path, OmegaConf.to_yaml(resolved))
         at.writing = meta_path
-        meta = {**metadata_dict(), "started": datetime.now(timezone.utc).isoformat(), "status": "running",
-                "instances": str(plan.data)}
+        # a resumed run keeps its earlier launches' seconds: wall_time_s is the sum over every launch
+        now = datetime.now(timezone.utc).isoformat()
+        attempts = _earlier_attempts(meta_path) + [{"started": now, "seconds": 0.0}]
+        meta = {**metadata_dict(), "started": attempts[0]["started"], "status": "running",
+                "instances": str(plan.data), "attempts": attempts}
         write_json(meta_path, meta)
         at.meta = meta
     say = (lambda *a: None) if cfg.quiet else (lambda *a: print("copier-run:", *a, flush=True))
@@ -494,6 +519,9 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         with signals.critical():
             at.writing = csv_path
             write_csv(csv_path, problem.columns, rows)
+            at.writing = meta_path  # the seconds so far, kept should this launch be killed (SIGKILL)
+            at.clock()
+            write_json(meta_path, meta)
         say(f"round {rnd}/{env.rounds} done ({time.perf_counter() - t0:.0f} s)")
     final_round = env.rounds + 1  # the test evaluation's solutions live in their own round folder
     test_results = []
@@ -515,9 +543,12 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         at.writing = csv_path
         write_csv(csv_path, problem.columns, rows)
         at.writing = meta_path
-        meta.update(status="complete", finished=datetime.now(timezone.utc).isoformat(), wall_time_s=round(wall, 2))
+        at.clock()
+        meta.update(status="complete", finished=datetime.now(timezone.utc).isoformat(),
+                    wall_time_s=round(sum(a["seconds"] for a in meta["attempts"]), 2))
         write_json(meta_path, meta)
-    say(f"done in {wall:.1f} s; results in {csv_path}")
+    resumed = f" ({len(meta['attempts'])} launches, {meta['wall_time_s']:.1f} s in all)" if len(meta["attempts"]) > 1 else ""
+    say(f"done in {wall:.1f} s{resumed}; results in {csv_path}")
     return "done"
 
 
