@@ -32,7 +32,7 @@ bc_lr: 0.001            # ours (DQfD: 6.25e-5 over 750k steps); 3e-4 was worse o
 grad_clip: 10.0         # ours
 steps_per_round: 2000   # DQN updates per co-training round
 bc_steps: 800           # behaviour cloning steps on the labelled covers (round 0; about 80-140 s at 100-200)
-round_bc_steps: 0       # cloning steps on every demonstration so far before each later round's DQN (ours;
-                        # 0 = none, the committed runs): how a received cover can move the kept network.
-                        # 800 with ilp_learner.keep_start=false: better on seed 1's validation graphs
-                        # (docs/mvc.md, "The exchange is mostly inert"); to be adopted with the re-runs
+round_bc_steps: ${.bc_steps}  # cloning steps on every demonstration so far before each later round's DQN
+                        # (ours; 0 = none): how a received cover can move the kept network. With
+                        # ilp_learner.keep_start=false, better than neither on seed 1's validation graphs
+                        # (docs/mvc.md, "The exchange is mostly inert")

@@ -7,5 +7,5 @@ patience: 5             # early stopping on the validation instances' oracle pai
 beta: 0.3
 passes: 2               # DAgger passes per round; the round keeps the best of its starting model and
                         # each pass's model by pair accuracy on those pairs (bnb_view.select_model)
-keep_start: true        # the model a round starts from is one of its candidates (false: only the round's passes;
-                        # measured with graph_learner.round_bc_steps: docs/mvc.md)
+keep_start: false       # only the round's passes are candidates, not the model it started from (true: a
+                        # round never ends worse by pair accuracy, and kept round 0 throughout: docs/mvc.md)
