@@ -196,7 +196,11 @@ def test_the_ilp_sweep_runs_the_figures_settings_but_the_swept_keys_at_round_0_o
     for key in ("eval_split", "rounds"):
         a.pop(key), b.pop(key)
     assert a == b
-    assert dict(sweep.ilp_learner) == dict(figure.ilp_learner)  # but the swept keys, set per job
+    a, b = dict(sweep.ilp_learner), dict(figure.ilp_learner)  # but the swept keys, set per job
+    # keep_start acts only when a round starts from a model, never at rounds 0: the sweep keeps its records' value
+    assert a.pop("keep_start") is True and sweep.env.rounds == 0
+    b.pop("keep_start")
+    assert a == b
     assert figure.env.data_dir == sweep.env.data_dir == "results/mvc"  # the same graphs and labels
 
 

@@ -25,6 +25,8 @@ env:
   rounds: 0
 graph_learner:
   bc_steps: 0
+ilp_learner:
+  keep_start: true  # no effect at rounds 0 (round 0 starts from no model); the committed records' value
 method: single
 results_dir: results/sweeps/ilp/hidden${join:${ilp_learner.hidden}}_passes${ilp_learner.passes}_beta${ilp_learner.beta}
 quiet: true

@@ -18,11 +18,6 @@ defaults:
 
 env:
   eval_split: validation
-# the learners as the sweep ran them, before the exchange fix (docs/mvc.md, "The exchange is mostly inert")
-graph_learner:
-  round_bc_steps: 0
-ilp_learner:
-  keep_start: true
 results_dir: results/sweeps/mvc/demo_c${graph_learner.demo_c}
 quiet: true
 
