@@ -22,10 +22,10 @@ select_every: 50        # updates between validation scores, cloning and DQN; th
                         # original: 300). Checkpoints 50 updates apart differ by up to 0.1 of the label
                         # (cloning at bc_lr 1e-3: 1.013 .. 1.20), so a finer grid keeps a better one
 margin: 0.8             # DQfD (Hester et al. 2018), in vertices
-demo_c: 1.0             # chosen by experiment=sweep_mvc (make sweep-mvc; rule in its config): CoPiEr Final's mean
-                        # primal gap on the 30 validation graphs 0.0044 at 1, 0.0067 at 5 (results/tables/sweep_mvc.md).
-                        # DQfD's lambda_2 = 1. Cloning alone had favoured 5 (best cloned network on validation:
-                        # 0.2 -> 1.030, 1 -> 1.0129, 5 -> 1.0118), the co-trained runs did not
+demo_c: 5.0             # chosen by experiment=sweep_mvc (make sweep-mvc; rule in its config), re-run with the
+                        # round cloning and ilp_learner.keep_start=false below: CoPiEr Final's mean primal gap
+                        # on the 30 validation graphs 0.0059 at 1, 0.0032 at 5 (results/tables/sweep_mvc.md;
+                        # under the earlier learners 0.0044 at 1, 0.0067 at 5). DQfD's lambda_2 = 1
 demo_decay: 0.05
 bc_lr: 0.001            # ours (DQfD: 6.25e-5 over 750k steps); 3e-4 was worse on validation at this budget
                         # (best of 600 steps 1.0207, still swinging 1.03 .. 1.10) and no steadier
