@@ -1,7 +1,8 @@
-"""The committed MVC reproduction (experiment=mvc_figure5, Figure 5 at 100-200 vertices): its table
-and figure are what comb_table.py makes from the committed CSVs, and the code still makes those
-CSVs: the baselines' test rows re-solved, and the co-trained views' first round-1 solves re-run
-from the committed round-0 models (the pretraining itself takes minutes, its output is committed)."""
+"""The committed MVC reproduction (experiment=mvc_figure5, Figure 5, every scale whose runs are
+committed): its table and figure are what comb_table.py makes from the committed CSVs, and the code
+still makes those CSVs: at each scale the baselines' test rows re-solved, and the co-trained views'
+first round-1 solves re-run from the committed round-0 models (the pretraining itself takes minutes,
+its output is committed)."""
 
 from __future__ import annotations
 
@@ -17,33 +18,45 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 RUNS = RESULTS / "mvc" / "100-200"
 METHODS = ("copier", "single", "retrospective", "oracle", "scip", "approx", "greedy", "greedy_pruned")
+#: the original code's node budgets per scale (Song et al.'s MVC scripts; the issue asks for these), written
+#: out here rather than read from config.MVC_NODE_BUDGETS so a changed budget fails the test
+BUDGETS = {"100-200": 100, "200-300": 200, "300-400": 300, "400-500": 400}
+#: the scales with committed runs (any method's records; the labels alone are tests/test_mvc_labels.py's)
+SCALES = sorted({p.parent.parent.name for p in (RESULTS / "mvc").glob("*/*/seed_0.json")})
 
 
-#: the training seeds whose copier round-0 models are committed (each seed's round 1 is re-run from them)
-MODEL_SEEDS = sorted(int(p.parent.parent.name.removeprefix("seed_").removesuffix(".models"))
-                     for p in (RUNS / "copier").glob("seed_*.models/round_0/COMPLETE"))
+#: (scale, training seed) whose copier round-0 models are committed (each seed's round 1 is re-run from them)
+MODEL_SEEDS = sorted((p.parents[3].name, int(p.parents[1].name.removeprefix("seed_").removesuffix(".models")))
+                     for p in (RESULTS / "mvc").glob("*/copier/seed_*.models/round_0/COMPLETE"))
 
 
-def _plan(method: str, seed: int = 0):
+def _plan(method: str, seed: int = 0, scale: str = "100-200"):
     from copier_run.combinatorial.mvc_run import make_mvc_plan
     from copier_run.config import load_saved
 
-    stem = RUNS / method / f"seed_{seed}"
+    stem = RESULTS / "mvc" / scale / method / f"seed_{seed}"
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
     cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(RESULTS / "mvc")  # the committed instances, wherever the clone is
     return make_mvc_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
 
 
-def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes():
+def test_the_smallest_scale_is_committed():
+    assert "100-200" in SCALES and set(SCALES) <= set(BUDGETS), SCALES
+
+
+@pytest.mark.parametrize("scale", SCALES)
+def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes(scale):
     for method in METHODS:
-        seeds = sorted(int(p.stem.removeprefix("seed_")) for p in (RUNS / method).glob("seed_*.json"))
-        assert 0 in seeds, method
+        seeds = sorted(int(p.stem.removeprefix("seed_")) for p in (RESULTS / "mvc" / scale / method).glob("seed_*.json"))
+        assert 0 in seeds, (scale, method)
         for seed in seeds:  # every committed training seed of a learned method, on the same graphs
-            plan, rows = _plan(method, seed)
+            plan, rows = _plan(method, seed, scale)
             env = plan.cfg.env
+            assert env.scale == scale
             assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (15, 60, 30, 45)
-            assert env.rounds == 4 and env.node_budget == 100 and env.instance_seed == 0 and plan.cfg.seed == seed
+            assert env.rounds == 4 and env.node_budget == BUDGETS[scale]
+            assert env.instance_seed == 0 and plan.cfg.seed == seed
             test = rows[rows["split"] == "test"]
             assert test["graph"].nunique() == 45, (method, seed)
             assert test["objective"].notna().all(), (method, seed)
@@ -69,12 +82,15 @@ def test_docs_mvc_page_copies_the_generated_mvc_tables():
     assert_docs_copy(("mvc.md", "mvc_claims.md", "mvc_labels.md"), "make table-mvc")
 
 
+@pytest.mark.parametrize("scale", SCALES)
 @pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3),
                                       ("oracle", 1)])
-def test_committed_baseline_rows_are_what_the_code_solves(method, n):
+def test_committed_baseline_rows_are_what_the_code_solves(method, n, scale):
     from copier_run.combinatorial.mvc_run import MVC
 
-    plan, rows = _plan(method)
+    if scale != "100-200":
+        n = min(n, 45 if method in ("approx", "greedy", "greedy_pruned") else 1)  # a larger budgeted solve is slower
+    plan, rows = _plan(method, 0, scale)
     graphs = MVC.instances(plan)["test"][:n]
     test = rows[(rows["split"] == "test") & (rows["method"] == method)].set_index("graph")
     for g in graphs:
@@ -82,13 +98,17 @@ def test_committed_baseline_rows_are_what_the_code_solves(method, n):
         assert (r.objective, r.nodes) == (test.loc[g.name, "objective"], test.loc[g.name, "nodes"]), g.name
 
 
-@pytest.mark.parametrize("seed", MODEL_SEEDS)
-def test_committed_copier_round_1_starts_as_the_round_0_models_solve(seed):
+def test_every_committed_scale_has_its_copier_round_0_models():
+    assert {scale for scale, _ in MODEL_SEEDS} == set(SCALES), (MODEL_SEEDS, SCALES)
+
+
+@pytest.mark.parametrize("scale,seed", MODEL_SEEDS)
+def test_committed_copier_round_1_starts_as_the_round_0_models_solve(scale, seed):
     from copier_run.combinatorial import instances as instlib
     from copier_run.combinatorial.experiment import models_dir
     from copier_run.combinatorial.mvc_run import MVC
 
-    plan, rows = _plan("copier", seed)
+    plan, rows = _plan("copier", seed, scale)
     views = [MVC.view(plan, name) for name in ("graph", "ilp")]
     for v in views:
         v.load(models_dir(plan, 0) / f"{v.name}.pt")
