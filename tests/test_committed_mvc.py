@@ -124,8 +124,9 @@ def test_committed_copier_round_1_starts_as_the_round_0_models_solve(scale, seed
 def test_the_graph_views_validation_score_is_its_solves_on_the_validation_graphs():
     # Model selection keeps the network with the best validation score; that score must be the
     # policy that then solves graphs (GraphView.solve, one graph at a time), not another rollout's.
-    # On the committed round-0 network a batched rollout over the 30 graphs built other covers on 8
-    # of them (3735 vertices in all against 3733 one at a time), so this fails if scoring batches again.
+    # On the committed seed-0 round-0 network a batched rollout (s2v.rollout) over the 30 graphs builds a
+    # cover of another size on 1 of them (3735 vertices in all against 3734 one at a time; measured
+    # 2026-12-21), so this fails if scoring batches again.
     from copier_run.combinatorial.experiment import models_dir
     from copier_run.combinatorial.mvc_run import MVC
 
@@ -142,13 +143,10 @@ def test_the_graph_views_validation_score_is_its_solves_on_the_validation_graphs
     assert view.learner.validation_ratio() == pytest.approx(sum(ratios) / 30, abs=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="finding (docs/mvc.md, 'What the training seeds show'): at seed 1 model "
-                                       "selection kept both views' round-0 networks in every round, so CoPiEr built "
-                                       "the covers non-CoPiEr built; the fix measured there (graph_learner.round_bc_steps, "
-                                       "ilp_learner.keep_start=false) awaits the re-runs that adopt it")
 def test_co_training_changes_some_views_covers_on_every_committed_seed():
     # CoPiEr's point: each view learns from the other's better covers. Where a seed's co-trained views
-    # build exactly the covers the views trained alone build (non-CoPiEr's), the exchange changed nothing.
+    # build exactly the covers the views trained alone build (non-CoPiEr's), the exchange changed nothing:
+    # so it was under the earlier learners at seed 1 (docs/mvc.md, "The exchange, made to move the views").
     seeds = sorted(int(p.stem.removeprefix("seed_")) for p in (RUNS / "copier").glob("seed_*.json"))
     assert len(seeds) == 3, seeds
     changed = {}

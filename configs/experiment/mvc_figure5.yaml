@@ -15,7 +15,7 @@
 # - S2V-DQN: 300 DQN updates per round (default 2000), epsilon annealed over the run's 1200 updates
 #   (default 10000); with model selection every 50 updates on the 30 validation graphs (s2v.yaml).
 #   Measured (method=single's training, one core): round 0 (800 cloning steps) 80-140 s, a DQN round
-#   70-100 s; validation 1.0138 after round 0, 1.0119 after round 1 (the re-run with demo_c 1).
+#   70-100 s; validation 1.0113 after round 0, 1.0105 after round 1 (committed seed 0, demo_c 5).
 # The graphs and their labels live beside the records (results/mvc/<scale>/instances_0) and are
 # committed with them, so the committed run can be re-checked without relabelling.
 defaults:

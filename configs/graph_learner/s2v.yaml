@@ -35,4 +35,4 @@ bc_steps: 800           # behaviour cloning steps on the labelled covers (round 
 round_bc_steps: ${.bc_steps}  # cloning steps on every demonstration so far before each later round's DQN
                         # (ours; 0 = none): how a received cover can move the kept network. With
                         # ilp_learner.keep_start=false, better than neither on seed 1's validation graphs
-                        # (docs/mvc.md, "The exchange is mostly inert")
+                        # (docs/mvc.md, "The exchange, made to move the views")

@@ -515,8 +515,9 @@ class S2VLearner:
         """Mean greedy cover size / label over the validation graphs (nan without them).
 
         One graph at a time, as the view solves a graph (``greedy_cover``): a batched rollout sums the
-        messages in another order, and its float differences flip near-ties of argmax Q (measured: other
-        covers on 8 of the 30 committed 100-200 validation graphs), so it would select by another policy's score.
+        messages in another order, and its float differences flip near-ties of argmax Q (measured on the 30
+        100-200 validation graphs: other covers on 8 with an earlier round-0 network, a cover of another size
+        on 1 with the committed one), so it would select by another policy's score.
         """
         if not self.val:
             return float("nan")
