@@ -18,7 +18,8 @@
    vertices with the training scale's mean degree (p = 0.15 x 149 / (n - 1)) and on one of 1000 vertices
    at p = 0.15, against greedy max-degree and a time-limited SCIP (``--scip-seconds`` CPU s; gap = SCIP's
    proved gap); also the faster variant that adds the best ``TOP_FRACTIONS`` share of the candidates per
-   forward (not the trained policy: s2v.greedy_order). Every cover is checked.
+   forward (not the trained policy: s2v.greedy_order). Every cover is checked; the graph view's and greedy's
+   seconds are the median of three runs after a warm-up cover (SCIP's: one run).
 """
 
 from __future__ import annotations
@@ -170,9 +171,27 @@ def write(path: Path, rows: list[dict]) -> None:
 TOP_FRACTIONS = (0.005, 0.01, 0.02, 0.05)
 
 
+REPEATS = 3  # each cover timed this often (deterministic methods: the same cover); the median is reported
+
+
+def timed(make_cover) -> tuple[list[int], float]:
+    """The cover and the median of REPEATS wall times of ``make_cover()``; a cover that changes is an error."""
+    covers, seconds = [], []
+    for _ in range(REPEATS):
+        tick = time.perf_counter()
+        covers.append(make_cover())
+        seconds.append(time.perf_counter() - tick)
+    if any(c != covers[0] for c in covers):
+        raise RuntimeError("a deterministic cover changed between repeats")
+    return covers[0], sorted(seconds)[REPEATS // 2]
+
+
 def large_graphs(a) -> int:
     """Part 3: the trained graph view on graphs 5 to 20 times its training size."""
     learner = th.load(a.graph_model, weights_only=False)["learner"]  # GraphView.save's file
+    # the first forward of a process pays one-off costs (kernel dispatch set-up, the CSR notice): measured at
+    # 1000 vertices, a cold first cover took about 1.4 times a warm one, so warm up on a small graph first
+    learner.greedy_cover(graph(150, 0))
     rows = []
     for n, p in ((1000, TRAIN_MEAN_DEGREE / 999), (2000, TRAIN_MEAN_DEGREE / 1999), (1000, mvc.EDGE_PROB)):
         G = nx.erdos_renyi_graph(n, p, seed=n)
@@ -184,16 +203,10 @@ def large_graphs(a) -> int:
                          "method": method, "cover": size, "seconds": round(seconds, 4), "gap": gap})
             print(f"{name}: {method} {size} vertices in {seconds:.2f} s")
 
-        tick = time.perf_counter()
-        order = learner.greedy_cover(G)
-        row("graph view (S2V-DQN)", order, time.perf_counter() - tick)
+        row("graph view (S2V-DQN)", *timed(lambda: learner.greedy_cover(G)))
         for f in TOP_FRACTIONS:  # not the trained policy: several vertices per forward (s2v.greedy_order)
-            tick = time.perf_counter()
-            order = learner.greedy_cover(G, top_fraction=f)
-            row(f"graph view, top {100 * f:g} % per forward", order, time.perf_counter() - tick)
-        tick = time.perf_counter()
-        greedy = mvc_run.greedy_max_degree(G)
-        row("greedy max-degree", greedy, time.perf_counter() - tick)
+            row(f"graph view, top {100 * f:g} % per forward", *timed(lambda: learner.greedy_cover(G, top_fraction=f)))
+        row("greedy max-degree", *timed(lambda: mvc_run.greedy_max_degree(G)))
         sol = mvc.solve_scip(G, time_limit=a.scip_seconds)
         row(f"SCIP ({a.scip_seconds:g} CPU s)", sol.cover, sol.seconds, round(sol.gap, 6))
     write(a.out / "s2v_large.csv", rows)

@@ -238,6 +238,17 @@ def aggregate(b: Batch, mu: torch.Tensor) -> torch.Tensor:
 # ---------------------------------------------------------------------------------------------------- network
 
 
+def per_row(values: torch.Tensor, b: Batch) -> torch.Tensor:
+    """(num_graphs, k) per-state values repeated for each row of the batch: ``values[b.graph_index]``.
+
+    A lone state (acting: greedy_order, one per forward) gets a broadcast view instead of the copy, the same
+    floats in every sum it enters; at 1000 vertices the gathers were about a sixth of a forward.
+    """
+    if b.num_graphs == 1:
+        return values.expand(len(b.graph_index), -1)
+    return values[b.graph_index]
+
+
 class S2VNet(nn.Module):
     """structure2vec Q-network; ``forward(batch)`` returns Q(s, v) for every row (candidate) of the batch."""
 
@@ -256,7 +267,7 @@ class S2VNet(nn.Module):
     def embed(self, b: Batch) -> torch.Tensor:
         # w is the same on every edge of a graph, so sum_{u in N(v)} relu(theta4 w) = deg_v relu(theta4 w); theta3
         # is linear, so its term is deg_v theta3 relu(theta4 w): one vector per graph, fixed over the rounds.
-        edge_term = b.deg * self.theta3(F.relu(self.theta4(b.w)))[b.graph_index]
+        edge_term = b.deg * per_row(self.theta3(F.relu(self.theta4(b.w))), b)
         base = self.theta1 + edge_term
         mu = F.relu(base)  # the first round: mu^0 = 0 sends no message
         w2 = self.theta2.weight  # F.linear, not the module call: the same product, without the hooks' overhead
@@ -271,8 +282,8 @@ class S2VNet(nn.Module):
         # theta6 [pooled, mu_v] = W_pool pooled + W_vertex mu_v: the pooled half once per state, then broadcast
         w = self.theta6.weight
         state = pooled @ w[:, :p].T + self.theta6.bias
-        h = F.relu(state[b.graph_index] + mu @ w[:, p:].T)
-        return self.theta5(torch.cat([h, b.aux[b.graph_index]], dim=1)).squeeze(1)
+        h = F.relu(per_row(state, b) + mu @ w[:, p:].T)
+        return self.theta5(torch.cat([h, per_row(b.aux, b)], dim=1)).squeeze(1)
 
 
 def padded(values: torch.Tensor, b: Batch, fill: float = float("-inf")) -> torch.Tensor:
