@@ -189,8 +189,9 @@ def timed(make_cover) -> tuple[list[int], float]:
 def large_graphs(a) -> int:
     """Part 3: the trained graph view on graphs 5 to 20 times its training size."""
     learner = th.load(a.graph_model, weights_only=False)["learner"]  # GraphView.save's file
-    # the first forward of a process pays one-off costs (kernel dispatch set-up, the CSR notice): measured at
-    # 1000 vertices, a cold first cover took about 1.4 times a warm one, so warm up on a small graph first
+    # a process's first covers pay one-off costs (dispatch set-up, the allocator growing): after a 100-vertex
+    # cover, the first 1000-vertex one took 1.42-1.48 s and the next two 0.83-0.87 s (2026-12-21), so a warm-up
+    # cover here and each method's median of REPEATS below
     learner.greedy_cover(graph(150, 0))
     rows = []
     for n, p in ((1000, TRAIN_MEAN_DEGREE / 999), (2000, TRAIN_MEAN_DEGREE / 1999), (1000, mvc.EDGE_PROB)):

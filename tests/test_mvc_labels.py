@@ -184,24 +184,26 @@ def test_best_of_keeps_the_smaller_cover_and_bounds_it_with_scips_dual_bound(mon
     assert lab["cover"] == [1, 2, 3] and "source" not in lab and "start" not in lab
 
 
-#: the committed label folders (results/mvc/<scale>/instances_0) with every split labelled
-COMMITTED = sorted(p for p in (ROOT / "results" / "mvc").glob("*/instances_0")
-                   if all(any((p / s).glob("*.label.json")) for s in ("labelled", "validation", "test")))
+#: the committed label folders (results/mvc/<scale>/instances_0) with any label: a scale's labelling can be
+#: committed part-way (method=labels resumes at the first graph without one)
+COMMITTED = sorted(p for p in (ROOT / "results" / "mvc").glob("*/instances_0") if any(p.glob("*/*.label.json")))
 
 
 @pytest.mark.parametrize("folder", COMMITTED, ids=lambda p: p.parent.name)
 def test_committed_labels_are_covers_made_by_their_scales_rule_and_limits(folder):
-    # Each committed scale's labels: every split fully labelled, each label a cover of its graph (edges
-    # read here), made with the limits and rule experiment=mvc_figure5 gives the scale, and under
-    # best_of never larger than pruned greedy (written above, apart from the code's).
+    # Each committed scale's labels: each label a cover of its graph (edges read here), made with the limits
+    # and rule experiment=mvc_figure5 gives the scale, and under best_of never larger than pruned greedy
+    # (written above, apart from the code's); every split fully labelled once any method has run there.
     import networkx as nx
 
     from copier_run.config import MVC_FIGURE5_LABELS
 
     label_s, best_s, rule = MVC_FIGURE5_LABELS[folder.parent.name]
+    ran = [d.name for d in folder.parent.iterdir() if d.is_dir() and not d.name.startswith("instances")]
     for split, count in (("labelled", 15), ("validation", 30), ("test", 45)):
         files = sorted((folder / split).glob("*.label.json"))
-        assert len(files) == count == len(list((folder / split).glob("*.edgelist"))), split
+        assert len(list((folder / split).glob("*.edgelist"))) == count, split
+        assert len(files) == count if ran else len(files) <= count, (split, ran)
         for f in files:
             lab = json.loads(f.read_text())
             G = nx.read_edgelist(f.with_name(f.name.removesuffix(".label.json") + ".edgelist"), nodetype=int)

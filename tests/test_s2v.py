@@ -217,6 +217,27 @@ def test_the_single_graph_greedy_path_takes_the_batched_rollouts_actions():
             assert greedy_cover(net, G, scale) == expected
 
 
+def test_a_lone_states_broadcast_gives_the_same_floats_as_gathering_a_copy_per_row(monkeypatch):
+    """A one-state batch (acting: one state per forward) broadcasts its per-state values (s2v.per_row) where the
+    general path gathers a copy per row, values[graph_index]; the Q-values must be the same bit for bit, so the
+    speed-up changes no action. The gathering reference is put in per_row's place for the second forward."""
+    from copier_run.combinatorial import s2v
+
+    torch.manual_seed(0)
+    net = S2VNet(embed_dim=16, rounds=3, reg_hidden=8)
+    for n, covered in ((40, []), (90, [0, 3, 7]), (150, [1])):
+        inst = prepare(nx.erdos_renyi_graph(n, 0.15, seed=n))
+        mask = np.zeros(inst.n, dtype=bool)
+        mask[covered] = True
+        b = make_batch([(inst, mask)])
+        with torch.inference_mode():
+            broadcast = net(b)
+            with monkeypatch.context() as m:
+                m.setattr(s2v, "per_row", lambda values, b: values[b.graph_index])
+                gathered = net(b)
+        assert torch.equal(broadcast, gathered), n
+
+
 def test_top_fraction_adds_the_best_candidates_of_each_forward_and_never_a_redundant_one():
     """greedy_cover(top_fraction=f): each forward adds its ceil(f x candidates) best candidates in the order of
     their Q-values, skipping a vertex whose uncovered edges the earlier ones of that forward cover. Checked here
