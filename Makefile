@@ -64,7 +64,8 @@ reproduce-control: install
 	$(MAKE) table-control fig-control
 
 # Minimum vertex cover (Section 6.2, Figure 5). The smoke run takes a few minutes on 2 cores.
-MVC_METHODS := copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
+# copier first and the other learned methods last: they copy its round 0 once it is made (docs/mvc.md)
+MVC_METHODS := copier,scip,approx,oracle,greedy,greedy_pruned,single,retrospective
 smoke-mvc: install
 	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=mvc experiment=mvc_smoke method=$(MVC_METHODS) \
 	    results_dir=results/runs/mvc-smoke
@@ -87,7 +88,7 @@ labels-mvc: install
 reproduce-mvc: labels-mvc
 	$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=$(MVC_SCALES) method=$(MVC_ALL)
 	$(if $(findstring 100-200,$(MVC_SCALES)),$(VENV)/bin/copier-run -m env=mvc experiment=mvc_figure5 env.scale=100-200 \
-	    seed=$(MVC_SEEDS) method=$(MVC_LEARNED))
+	    method=$(MVC_LEARNED) seed=$(MVC_SEEDS))
 	$(MAKE) table-mvc fig-mvc
 
 # The held-out sweep that chose graph_learner.demo_c (validation graphs only; rule in the config),

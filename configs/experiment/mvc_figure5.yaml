@@ -4,8 +4,9 @@
 # original code's 100/200/300/400 nodes: configs/env/mvc.yaml) and every learner setting is the one
 # chosen on 100-200's validation graphs (the paper tuned on the smallest scale only).
 #   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=labels     # labels first
-#   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=copier,single,retrospective,scip,approx,oracle,greedy,greedy_pruned
-# (`make reproduce-mvc` runs the four scales, labels first, adds gurobi when gurobipy is installed, then
+#   copier-run -m env=mvc experiment=mvc_figure5 env.scale=200-300 method=copier,scip,approx,oracle,greedy,greedy_pruned,single,retrospective
+# (single and retrospective last: they copy copier's round 0 once it is complete, docs/mvc.md;
+# `make reproduce-mvc` runs the four scales, labels first, adds gurobi when gurobipy is installed, then
 # 100-200's training seeds 1 and 2 of the learned methods.)
 # Departures from the defaults, for time (the wall times measured: docs/mvc.md, "The committed reproduction"):
 # - labels at 100-200: SCIP 10 CPU s per labelled and validation graph, 20 s per test graph (defaults

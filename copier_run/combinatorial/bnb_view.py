@@ -42,6 +42,7 @@ class BnbView:
         self.examples = None  # DAgger's aggregated pairs, over passes and rounds
         self.val: tuple[list, list] = ([], [])
         self.val_examples = None  # the validation set's oracle pairs, collected once
+        self.saved_val_examples = None  # those of the loaded model's run (a resumed run collects none again)
         self.selection: list[dict] = []  # per train call: the candidates' validation pair accuracy, which was kept
 
     def _builders(self, insts: list):
@@ -68,7 +69,10 @@ class BnbView:
 
     def set_validation(self, pairs: list[tuple[Any, Any]]) -> None:
         self.val = (self._builders([i for i, _ in pairs]), [self.to_target(i, s) for i, s in pairs])
-        self.val_examples = None
+        # The oracle's pairs depend on the instances, targets, budget and seed only, all fixed by the run's
+        # config, so a resumed run (the same config, or it is refused) reuses its saved ones: 30 budgeted
+        # solves saved per launch at the MVC scales (5.4 CPU-h at 400-500 over the three learned methods).
+        self.val_examples = self.saved_val_examples
 
     def pretrain(self, labelled: list[tuple[Any, Any]]) -> None:
         self.train(labelled)
@@ -94,7 +98,7 @@ class BnbView:
         with open(path, "wb") as f:
             th.save({"model": self.model, "selection": self.selection}, f)
         with open(pairs_path(path), "wb") as f:
-            th.save({"examples": self.examples}, f)
+            th.save({"examples": self.examples, "val_examples": self.val_examples}, f)
 
     def load(self, path: Path) -> None:
         import torch as th
@@ -105,9 +109,13 @@ class BnbView:
         if "examples" in state:  # one file holding both (models saved before the split)
             self.examples = state["examples"]
         elif pairs_path(path).exists():
-            self.examples = th.load(pairs_path(path), weights_only=False)["examples"]
+            pairs = th.load(pairs_path(path), weights_only=False)
+            self.examples = pairs["examples"]
+            self.saved_val_examples = pairs.get("val_examples")  # None in files saved before they were kept
         else:  # only the model (e.g. committed for a test): solving works, DAgger starts afresh
             self.examples = None
+        if self.val[0]:  # validation set before loading: the saved pairs are its pairs
+            self.val_examples = self.saved_val_examples
 
 
 def select_model(candidates: list, val) -> tuple[int, list[float] | None]:

@@ -449,8 +449,9 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         # a resumed run keeps its earlier launches' seconds: wall_time_s is the sum over every launch
         now = datetime.now(timezone.utc).isoformat()
         attempts = _earlier_attempts(meta_path) + [{"started": now, "seconds": 0.0}]
+        adopted = {k: v for k, v in _read_meta(meta_path).items() if k == "round_0_from"}  # kept on resume
         meta = {**metadata_dict(), "started": attempts[0]["started"], "status": "running",
-                "instances": str(plan.data), "attempts": attempts}
+                "instances": str(plan.data), "attempts": attempts, **adopted}
         write_json(meta_path, meta)
         at.meta = meta
     say = (lambda *a: None) if cfg.quiet else (lambda *a: print("copier-run:", *a, flush=True))
@@ -470,7 +471,20 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
     best = {inst.name: r.objective for inst, r in test if r.feasible}
     meta["labelling_s"] = round(time.perf_counter() - tick, 2)
     say(f"labels ready ({meta['labelling_s']:.0f} s)")
+    unlabelled = sets["unlabelled"]
+    batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled and env.rounds else [[]] * env.rounds
     done = last_round(plan)
+    if done < 0 and views:  # a sibling run's round 0 and round-1 solves, when it made the same ones
+        from copier_run.combinatorial.reuse import adopt_round_0
+
+        with signals.critical():
+            at.writing = models_dir(plan, 0)
+            other = adopt_round_0(plan, batches[0] if batches else [], meta)
+            if other is not None:
+                at.writing = meta_path
+                write_json(meta_path, meta)
+                done = 0
+                say(f"round 0 and round 1's solves taken from the {other} run beside this one (the same config but method)")
     rows: list[dict] = [problem.row(replace(r, method="label"), 0, "labelled", {}) for _, r in labelled]
     if done >= 0:
         for v in views:
@@ -488,8 +502,6 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
             save_models(plan, 0, views)
         done = 0
         say(f"round 0 (pretraining on the labelled instances) done ({time.perf_counter() - t0:.0f} s)")
-    unlabelled = sets["unlabelled"]
-    batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled and env.rounds else [[]] * env.rounds
 
     def solve(rnd: int, method: str, inst, how, last: bool = False) -> Result:
         at(f"in round {rnd} at instance {inst.name}" if rnd <= env.rounds else f"in the test solves at instance {inst.name}",

@@ -1,0 +1,86 @@
+"""A learned method's round 0, and round 1's solves, taken from a sibling run that already made them.
+
+Round 0 pretrains each view on the labelled solutions alone, whatever the method (``copier``,
+``single`` and ``retrospective`` differ only in how the views are taught from round 1 on), and
+round 1's solves are those round-0 models solving the first unlabelled batch. So two runs whose
+configs differ only in ``method`` make the same round-0 models and the same round-1 solutions
+(the committed 100-200 runs: round 1's rows of the three methods are identical on every seed).
+At the larger scales that is a fifth of a learned run's budgeted SCIP solves (DAgger on the
+labelled instances, the validation oracle pairs and round 1's solves), so a run that finds its
+sibling's round 0 complete copies those files instead of making them again, and says so in its
+metadata (``round_0_from``). A sibling counts only when its recorded config equals this run's in
+every key but ``method`` (as a rerun compares: :func:`experiment.comparable`) and it trains every
+view this run trains; the copy is a checkpoint like any other (the run then resumes after round 0).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from copier_run.combinatorial.bnb_view import pairs_path
+from copier_run.combinatorial.experiment import (MARKER, CombPlan, comparable, models_dir, solution_path)
+from copier_run.config import saved_config
+from copier_run.records import diff_configs
+
+
+def _without_method(d: dict) -> dict:
+    return {k: v for k, v in d.items() if k != "method"}
+
+
+def sibling(plan: CombPlan) -> Path | None:
+    """The stem of a run beside this one (same folder, seed and config but ``method``) whose round-0
+    models are complete and cover this run's views; None if there is none."""
+    method = plan.cfg.method.value
+    ours = set(plan.problem.methods[method][0])
+    if not ours:
+        return None
+    mine = _without_method(comparable(plan, OmegaConf.to_container(plan.cfg, resolve=True, enum_to_str=True)))
+    for other, (names, teach) in plan.problem.methods.items():
+        if other == method or teach == "labels" or not ours <= set(names):
+            continue
+        stem = plan.stem.parent.parent / other / plan.stem.name
+        src = stem.with_suffix(".models") / "round_0"
+        if not (src / MARKER).exists() or not stem.with_suffix(".yaml").exists():
+            continue
+        if all((src / f"{v}.pt").exists() for v in ours) and not diff_configs(
+                _without_method(comparable(plan, saved_config(stem.with_suffix(".yaml")))), mine):
+            return stem
+    return None
+
+
+def adopt_round_0(plan: CombPlan, batch: list, meta: dict) -> str | None:
+    """Copy a sibling's round-0 models (and DAgger's pairs) and its round-1 solutions of ``batch``
+    for this run's views; returns the sibling's method (None: no sibling, nothing copied). The
+    models folder's marker is written last, so a copy cut short is no round 0."""
+    stem = sibling(plan)
+    if stem is None:
+        return None
+    views = plan.problem.methods[plan.cfg.method.value][0]
+    src, dst = stem.with_suffix(".models") / "round_0", models_dir(plan, 0)
+    shutil.rmtree(dst, ignore_errors=True)
+    dst.mkdir(parents=True)
+    for v in views:
+        for f in (src / f"{v}.pt", pairs_path(src / f"{v}.pt")):
+            if f.exists():
+                shutil.copyfile(f, dst / f.name)
+    other = stem.parent.name
+    sib = CombPlan(plan.cfg, stem, plan.data, plan.problem)
+    copied = 0
+    for inst in batch:
+        for v in views:
+            a, b = solution_path(sib, 1, v, inst.name), solution_path(plan, 1, v, inst.name)
+            if a.exists() and not b.exists():
+                b.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(a, b)  # read back and re-checked like any solution on disk
+                copied += 1
+    (dst / MARKER).write_text("ok\n")
+    try:
+        commit = json.loads(stem.with_suffix(".json").read_text(encoding="utf-8")).get("git_commit")
+    except (OSError, ValueError):
+        commit = None
+    meta["round_0_from"] = {"method": other, "git_commit": commit, "round_1_solutions": copied}
+    return other
