@@ -81,24 +81,25 @@ def test_a_sibling_with_another_config_or_no_round_0_is_not_adopted(reuse_runs):
 
     stem = _stem(reuse_runs, "mvc", "beside", "single")
 
-    def plan(**changes):
+    def sibling(**changes):
         p = _load_plan(stem)
         for key, value in changes.items():
             section, name = key.split("__")
             p.cfg[section][name] = value
-        return p
+        return reuse.sibling(p, [p.problem.view(p, n) for n in ("graph", "ilp")])
 
     copier = _stem(reuse_runs, "mvc", "beside", "copier")
-    assert reuse.sibling(plan()) == copier
-    assert reuse.sibling(plan(graph_learner__bc_steps=6)) is None  # round 0 would differ
-    assert reuse.sibling(plan(env__node_budget=21)) is None
-    marker = copier.with_suffix(".models") / "round_0" / "COMPLETE"
-    marker.rename(marker.with_name("was-complete"))  # a round 0 still being made
-    try:
-        # retrospective's round 0 is complete, but single trains a view (graph) it lacks
-        assert reuse.sibling(plan()) is None
-    finally:
-        marker.with_name("was-complete").rename(marker)
+    assert sibling() == copier
+    assert sibling(graph_learner__bc_steps=6) is None  # round 0 would differ
+    assert sibling(env__node_budget=21) is None
+    round_0 = copier.with_suffix(".models") / "round_0"
+    # retrospective's round 0 is complete, but single trains a view (graph) it lacks: copier's or none
+    for gone in ("COMPLETE", "ilp.pairs.pt"):  # a round 0 still being made; one without DAgger's pairs
+        (round_0 / gone).rename(round_0 / "gone")
+        try:
+            assert sibling() is None, gone
+        finally:
+            (round_0 / "gone").rename(round_0 / gone)
 
 
 @pytest.mark.parametrize("order", ["validation first", "model first"])

@@ -479,7 +479,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
 
         with signals.critical():
             at.writing = models_dir(plan, 0)
-            other = adopt_round_0(plan, batches[0] if batches else [], meta)
+            other = adopt_round_0(plan, views, batches[0] if batches else [], meta)
             if other is not None:
                 at.writing = meta_path
                 write_json(meta_path, meta)

@@ -9,8 +9,9 @@ At the larger scales that is a fifth of a learned run's budgeted SCIP solves (DA
 labelled instances, the validation oracle pairs and round 1's solves), so a run that finds its
 sibling's round 0 complete copies those files instead of making them again, and says so in its
 metadata (``round_0_from``). A sibling counts only when its recorded config equals this run's in
-every key but ``method`` (as a rerun compares: :func:`experiment.comparable`) and it trains every
-view this run trains; the copy is a checkpoint like any other (the run then resumes after round 0).
+every key but ``method`` (as a rerun compares: :func:`experiment.comparable`) and holds every file of
+the views this run trains (a ranker's DAgger pairs too); the copy is a checkpoint like any other (the
+run then resumes after round 0).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from copier_run.combinatorial.bnb_view import pairs_path
+from copier_run.combinatorial.bnb_view import BnbView, pairs_path
 from copier_run.combinatorial.experiment import (MARKER, CombPlan, comparable, models_dir, solution_path)
 from copier_run.config import saved_config
 from copier_run.records import diff_configs
@@ -31,11 +32,19 @@ def _without_method(d: dict) -> dict:
     return {k: v for k, v in d.items() if k != "method"}
 
 
-def sibling(plan: CombPlan) -> Path | None:
+def _files(view, folder: Path) -> list[Path]:
+    """What a view's save writes in a models folder: a ranker keeps DAgger's pairs beside its model, and
+    later rounds train on them, so a round 0 without them (a committed one: they are not committed) is
+    no round 0 to continue from."""
+    model = folder / f"{view.name}.pt"
+    return [model, pairs_path(model)] if isinstance(view, BnbView) else [model]
+
+
+def sibling(plan: CombPlan, views: list) -> Path | None:
     """The stem of a run beside this one (same folder, seed and config but ``method``) whose round-0
-    models are complete and cover this run's views; None if there is none."""
+    models are complete and hold every file of this run's ``views``; None if there is none."""
     method = plan.cfg.method.value
-    ours = set(plan.problem.methods[method][0])
+    ours = {v.name for v in views}
     if not ours:
         return None
     mine = _without_method(comparable(plan, OmegaConf.to_container(plan.cfg, resolve=True, enum_to_str=True)))
@@ -46,33 +55,31 @@ def sibling(plan: CombPlan) -> Path | None:
         src = stem.with_suffix(".models") / "round_0"
         if not (src / MARKER).exists() or not stem.with_suffix(".yaml").exists():
             continue
-        if all((src / f"{v}.pt").exists() for v in ours) and not diff_configs(
+        if all(f.exists() for v in views for f in _files(v, src)) and not diff_configs(
                 _without_method(comparable(plan, saved_config(stem.with_suffix(".yaml")))), mine):
             return stem
     return None
 
 
-def adopt_round_0(plan: CombPlan, batch: list, meta: dict) -> str | None:
-    """Copy a sibling's round-0 models (and DAgger's pairs) and its round-1 solutions of ``batch``
-    for this run's views; returns the sibling's method (None: no sibling, nothing copied). The
-    models folder's marker is written last, so a copy cut short is no round 0."""
-    stem = sibling(plan)
+def adopt_round_0(plan: CombPlan, views: list, batch: list, meta: dict) -> str | None:
+    """Copy a sibling's round-0 files of ``views`` and its round-1 solutions of ``batch`` by them;
+    returns the sibling's method (None: no sibling, nothing copied). The models folder's marker is
+    written last, so a copy cut short is no round 0."""
+    stem = sibling(plan, views)
     if stem is None:
         return None
-    views = plan.problem.methods[plan.cfg.method.value][0]
     src, dst = stem.with_suffix(".models") / "round_0", models_dir(plan, 0)
     shutil.rmtree(dst, ignore_errors=True)
     dst.mkdir(parents=True)
     for v in views:
-        for f in (src / f"{v}.pt", pairs_path(src / f"{v}.pt")):
-            if f.exists():
-                shutil.copyfile(f, dst / f.name)
+        for f in _files(v, src):
+            shutil.copyfile(f, dst / f.name)
     other = stem.parent.name
     sib = CombPlan(plan.cfg, stem, plan.data, plan.problem)
     copied = 0
     for inst in batch:
         for v in views:
-            a, b = solution_path(sib, 1, v, inst.name), solution_path(plan, 1, v, inst.name)
+            a, b = solution_path(sib, 1, v.name, inst.name), solution_path(plan, 1, v.name, inst.name)
             if a.exists() and not b.exists():
                 b.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(a, b)  # read back and re-checked like any solution on disk
