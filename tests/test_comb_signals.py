@@ -389,3 +389,16 @@ def test_a_signal_inside_a_scip_callback_is_deferred_to_the_next_record_write():
                     pass
     finally:
         interrupt.CALLBACKS.discard(callback.__code__)
+
+
+def test_a_run_killed_outright_after_round_0_keeps_round_0s_seconds(tmp_path):
+    """SIGKILL (nothing to catch) once round 1 has begun: the metadata holds round 0's seconds, written
+    when its models were (at 400-500 round 0 is hours; before, a killed launch counted from round 1's end)."""
+    stem = tmp_path.joinpath("res", *MVC_STEM)
+    proc = start(tmp_path, [*MVC, f"env.data_dir={tmp_path / 'data'}", f"results_dir={tmp_path / 'res'}"])
+    round_1 = stem.with_suffix(".solutions") / "round_1"
+    rc, _, err = watch(proc, tmp_path, lambda: round_1.exists() and any(round_1.rglob("*.json")), signal.SIGKILL)
+    assert rc == -signal.SIGKILL, err
+    meta = status(stem)
+    assert meta["status"] == "running" and len(meta["attempts"]) == 1, meta
+    assert meta["attempts"][0]["seconds"] > 0, meta

@@ -500,6 +500,9 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         with signals.critical():
             at.writing = models_dir(plan, 0)
             save_models(plan, 0, views)
+            at.writing = meta_path  # round 0's seconds kept too (at the larger scales it is most of an hour)
+            at.clock()
+            write_json(meta_path, meta)
         done = 0
         say(f"round 0 (pretraining on the labelled instances) done ({time.perf_counter() - t0:.0f} s)")
 
