@@ -4,8 +4,8 @@ Round 0 pretrains each view on the labelled solutions alone, whatever the method
 ``single`` and ``retrospective`` differ only in how the views are taught from round 1 on), and
 round 1's solves are those round-0 models solving the first unlabelled batch. So two runs whose
 configs differ only in ``method`` make the same round-0 models and the same round-1 solutions
-(the committed 100-200 runs: round 1's rows of the three methods are identical on every seed).
-At the larger scales that is a fifth of a learned run's budgeted SCIP solves (DAgger on the
+(the committed 100-200 runs: round 1's rows of the three methods, view by view, are identical on every seed).
+At the larger scales that is about a quarter of a learned run's budgeted SCIP solves (DAgger on the
 labelled instances, the validation oracle pairs and round 1's solves), so a run that finds its
 sibling's round 0 complete copies those files instead of making them again, and says so in its
 metadata (``round_0_from``). A sibling counts only when its recorded config equals this run's in
