@@ -402,3 +402,31 @@ def test_a_run_killed_outright_after_round_0_keeps_round_0s_seconds(tmp_path):
     meta = status(stem)
     assert meta["status"] == "running" and len(meta["attempts"]) == 1, meta
     assert meta["attempts"][0]["seconds"] > 0, meta
+
+
+def test_a_launch_killed_outright_during_the_test_solves_keeps_their_seconds(shared_runs, tmp_path, monkeypatch):
+    """The metadata is written after every new solve, so a launch killed outright (here SystemExit, which
+    no handler of the run catches, as SIGKILL) keeps the seconds of the solves it finished: a baseline
+    spends its whole run in the test solves (at 400-500, 45 solves of about 5 minutes)."""
+    from copier_run.combinatorial import experiment, mvc_run
+    from copier_run.config import load_saved
+
+    shared = shared_runs.get("mvc-tiny")
+    cfg = load_saved(shared.res.joinpath("mvc", "20-40", "copier", "seed_0.yaml"))
+    cfg.method, cfg.results_dir, cfg.quiet = "scip", str(tmp_path / "res"), True
+    plan = mvc_run.make_mvc_plan(cfg)
+    solve, calls = plan.problem.baseline, []
+
+    def slow_then_killed(p, inst):
+        calls.append(inst.name)
+        if len(calls) == 2:
+            raise SystemExit(137)
+        time.sleep(2.0)  # the first test solve: 2 s of this launch that only a per-solve write keeps
+        return solve(p, inst)
+
+    monkeypatch.setattr(plan.problem, "baseline", slow_then_killed)
+    with pytest.raises(SystemExit):
+        experiment.run(plan)
+    meta = status(plan.stem)
+    assert meta["status"] == "running" and len(meta["attempts"]) == 1, meta
+    assert meta["attempts"][0]["seconds"] >= 2.0, meta

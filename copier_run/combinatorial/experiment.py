@@ -510,7 +510,13 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         at(f"in round {rnd} at instance {inst.name}" if rnd <= env.rounds else f"in the test solves at instance {inst.name}",
            "resume at that instance")
         at.writing = solution_path(plan, rnd, method, inst.name)
+        fresh = not at.writing.exists()
         r = solve_or_load(plan, rnd, method, inst, how)
+        if fresh:  # this launch's seconds so far: a launch killed outright loses at most one solve of them
+            with signals.critical():
+                at.writing = meta_path
+                at.clock()
+                write_json(meta_path, meta)
         if last and rnd <= env.rounds:  # the round's views learn next, from the solutions on disk
             at(f"in round {rnd} while the views learn", f"learn round {rnd} again from its solutions")
         return r
