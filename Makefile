@@ -135,7 +135,8 @@ fig-mvc: install
 	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables --figure results/figures/mvc.png --whole-scales
 
 # Risk-aware path planning (Section 6.3). The smoke run takes a few minutes on 2 cores.
-PATH_METHODS := copier,single,retrospective,scip,scip_qcqp,scip_sum
+# the learned methods last but copier: they copy its round 0 (docs/mvc.md)
+PATH_METHODS := copier,scip,scip_qcqp,scip_sum,single,retrospective
 smoke-path: install
 	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=path_planning experiment=path_smoke method=$(PATH_METHODS) \
 	    results_dir=results/runs/path-smoke

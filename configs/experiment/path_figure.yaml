@@ -3,7 +3,7 @@
 # MVC reproduction: the authors' maps (18 squares of 0.075; the straight line is blocked on 80 % of
 # them, against 18 % for the appendix's tiny obstacles: results/path/path_maps.csv), 20 waypoints
 # (up to 18 x 20 x 4 = 1440 binaries per MILP; the paper's largest is 1512), the code's node budgets.
-#   copier-run -m env=path_planning experiment=path_figure method=copier,single,retrospective,scip,scip_qcqp,scip_sum
+#   copier-run -m env=path_planning experiment=path_figure method=copier,scip,scip_qcqp,scip_sum,single,retrospective
 # (scip: SCIP's default on the MILP at the MILP's budget; scip_qcqp: on the QCQP at the QCQP's;
 # scip_sum: on the MILP at both budgets added, the nodes CoPiEr Final spends)
 # Departures from the paper's 100 training + 50 test maps, for time: 10 labelled, 20 unlabelled
