@@ -17,6 +17,7 @@ run then resumes after round 0).
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -82,7 +83,9 @@ def adopt_round_0(plan: CombPlan, views: list, batch: list, meta: dict) -> str |
             a, b = solution_path(sib, 1, v.name, inst.name), solution_path(plan, 1, v.name, inst.name)
             if a.exists() and not b.exists():
                 b.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(a, b)  # read back and re-checked like any solution on disk
+                part = b.with_name(b.name + ".part")  # whole or absent, as every solution file
+                shutil.copyfile(a, part)
+                os.replace(part, b)  # read back and re-checked like any solution on disk
                 copied += 1
     (dst / MARKER).write_text("ok\n")
     try:
