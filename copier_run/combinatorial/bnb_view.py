@@ -71,7 +71,7 @@ class BnbView:
         self.val = (self._builders([i for i, _ in pairs]), [self.to_target(i, s) for i, s in pairs])
         # The oracle's pairs depend on the instances, targets, budget and seed only, all fixed by the run's
         # config, so a resumed run (the same config, or it is refused) reuses its saved ones: 30 budgeted
-        # solves saved per launch at the MVC scales (5.4 CPU-h at 400-500 over the three learned methods).
+        # solves saved per launch at the MVC scales (about 2.7 CPU-h per launch of a learned run at 400-500).
         self.val_examples = self.saved_val_examples
 
     def pretrain(self, labelled: list[tuple[Any, Any]]) -> None:
