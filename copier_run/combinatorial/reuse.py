@@ -16,7 +16,6 @@ run then resumes after round 0).
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 from pathlib import Path
@@ -24,7 +23,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from copier_run.combinatorial.bnb_view import BnbView, pairs_path
-from copier_run.combinatorial.experiment import (MARKER, CombPlan, comparable, models_dir, solution_path)
+from copier_run.combinatorial.experiment import MARKER, CombPlan, _read_meta, comparable, models_dir, solution_path
 from copier_run.config import saved_config
 from copier_run.records import diff_configs
 
@@ -88,9 +87,6 @@ def adopt_round_0(plan: CombPlan, views: list, batch: list, meta: dict) -> str |
                 os.replace(part, b)  # read back and re-checked like any solution on disk
                 copied += 1
     (dst / MARKER).write_text("ok\n")
-    try:
-        commit = json.loads(stem.with_suffix(".json").read_text(encoding="utf-8")).get("git_commit")
-    except (OSError, ValueError):
-        commit = None
+    commit = _read_meta(stem.with_suffix(".json")).get("git_commit")
     meta["round_0_from"] = {"method": other, "git_commit": commit, "round_1_solutions": copied}
     return other
