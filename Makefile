@@ -140,9 +140,16 @@ smoke-path: install
 	    results_dir=results/runs/path-smoke
 	$(PY) scripts/comb_table.py --family path_planning --results results/runs/path-smoke --out results/runs/path-smoke/tables
 
+# The path figure (configs/experiment/path_figure.yaml, 150 maps): the labels first (method=labels,
+# committed on their own), every method, then the learned methods' other training seeds (PATH_SEEDS;
+# the maps fixed, the untrained methods' one run stands for every seed).
 PATH_ALL := $(PATH_METHODS)$(shell $(PY) -c 'import gurobipy' 2>/dev/null && echo ,gurobi)
+PATH_SEEDS := 1,2
+PATH_LEARNED := copier,single,retrospective
 reproduce-path: install
+	$(VENV)/bin/copier-run env=path_planning experiment=path_figure method=labels
 	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure method=$(PATH_ALL)
+	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure seed=$(PATH_SEEDS) method=$(PATH_LEARNED)
 	$(MAKE) table-path fig-path
 
 # The two map generators measured: blocked straight lines, MILP sizes, solves (results/path/path_maps.csv).

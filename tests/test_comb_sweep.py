@@ -256,9 +256,13 @@ def test_the_path_sweep_runs_the_figures_settings_but_the_swept_keys_at_round_0_
     assert sweep.hydra.mode.name == "MULTIRUN"
     assert sweep.env.eval_split.value == "validation" and sweep.env.rounds == 0 and sweep.method.value == "single"
     a, b = dict(sweep.env), dict(figure.env)
-    for key in ("eval_split", "rounds"):
+    for key in ("eval_split", "rounds", "sizes", "data_dir"):
         a.pop(key), b.pop(key)
     assert a == b and sweep.seed == figure.seed
+    # the sweep keeps the 20-map set it ran on, in its own folder, apart from the figure's 150 maps
+    assert dict(sweep.env.sizes) == {"labelled": 10, "unlabelled": 20, "validation": 5, "test": 20}
+    assert sum(dict(figure.env.sizes).values()) == 150 and figure.env.sizes.test == 50
+    assert sweep.env.data_dir != figure.env.data_dir
     assert dict(sweep.milp_learner) == dict(figure.milp_learner)
     # the QCQP view takes the MILP view's swept keys, its other keys its own
     q, f = dict(sweep.qcqp_learner), dict(figure.qcqp_learner)

@@ -21,16 +21,18 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 RUNS = RESULTS / "path_planning" / "code_n20"
 METHODS = ("copier", "single", "retrospective", "scip", "scip_qcqp", "scip_sum")
+#: every committed run: each method at seed 0, the learned ones at training seeds 1 and 2 too (the maps fixed)
+RUN_SEEDS = [(m, 0) for m in METHODS] + [(m, s) for s in (1, 2) for m in ("copier", "single", "retrospective")]
 
 
-def _plan(method: str):
+def _plan(method: str, seed: int = 0):
     from copier_run.combinatorial.path_run import make_path_plan
     from copier_run.config import load_saved
 
-    stem = RUNS / method / "seed_0"
+    stem = RUNS / method / f"seed_{seed}"
     assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
     cfg = load_saved(stem.with_suffix(".yaml"))
-    cfg.env.data_dir = str(RESULTS / "path_planning")  # the committed maps, wherever the clone is
+    cfg.env.data_dir = str(RESULTS / "path_planning" / "maps150")  # the committed maps, wherever the clone is
     return make_path_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
 
 
@@ -39,20 +41,21 @@ def test_every_method_is_committed_at_the_documented_scale():
         plan, rows = _plan(method)
         env = plan.cfg.env
         assert (env.maps, env.waypoints, env.milp_node_budget, env.qcqp_node_budget) == ("code", 20, 500, 5000)
-        assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (10, 20, 5, 20)
+        # the paper's 150 maps, 50 of them test; the other 100 split as configs/experiment/path_figure.yaml says
+        assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (15, 60, 25, 50)
         test = rows[rows["split"] == "test"]
-        assert test["map"].nunique() == 20, method
+        assert test["map"].nunique() == 50, method
 
 
-@pytest.mark.parametrize("method", METHODS)
-def test_every_committed_path_passes_the_checker_and_costs_its_length(method):
+@pytest.mark.parametrize("method,seed", RUN_SEEDS)
+def test_every_committed_path_passes_the_checker_and_costs_its_length(method, seed):
     # path_check.check_path: the one definition of feasible (start, goal, moves, every point of every
     # segment at its margin from every true rectangle); given the file's cost it also refuses a cost that
     # is not the checker's own Euclidean length, so the CSV's objective must be that cost.
     from copier_run.combinatorial import path_check
     from copier_run.combinatorial.path_run import PATH, plan_spec
 
-    plan, rows = _plan(method)
+    plan, rows = _plan(method, seed)
     spec = plan_spec(plan.cfg.env)
     maps = {m.name: m for split in PATH.instances(plan).values() for m in split}
     rows = rows.set_index(["round", "map", "method"])

@@ -20,6 +20,11 @@ defaults:
 env:
   eval_split: validation
   rounds: 0
+  # The maps the sweep ran on (its committed records), experiment=path_figure's until it grew to 150
+  # maps: their first 10 labelled and 5 validation maps are that set's first (same seeds), but the
+  # views' settings were chosen on these 5 validation maps, not re-swept on its 25.
+  sizes: {labelled: 10, unlabelled: 20, validation: 5, test: 20}
+  data_dir: results/path_planning
 method: single
 qcqp_learner:
   hidden: ${milp_learner.hidden}
