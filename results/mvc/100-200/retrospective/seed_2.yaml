@@ -64,12 +64,13 @@ graph_learner:
   play_episodes: 2
   select_every: 50
   margin: 0.8
-  demo_c: 1.0
+  demo_c: 5.0
   demo_decay: 0.05
   bc_lr: 0.001
   grad_clip: 10.0
   steps_per_round: 300
   bc_steps: 800
+  round_bc_steps: 800
 ilp_learner:
   hidden:
   - 32
@@ -79,6 +80,7 @@ ilp_learner:
   patience: 5
   beta: 0.3
   passes: 2
+  keep_start: false
 milp_learner: null
 qcqp_learner: null
 exchange:

@@ -13,6 +13,7 @@ env:
   label_time_limit: 10.0
   best_time_limit: 20.0
   label_jobs: 2
+  label_start: none
   data_dir: results/mvc
   eval_split: validation
 views:
@@ -69,6 +70,7 @@ graph_learner:
   grad_clip: 10.0
   steps_per_round: 300
   bc_steps: 800
+  round_bc_steps: 800
 ilp_learner:
   hidden:
   - 32
@@ -78,6 +80,7 @@ ilp_learner:
   patience: 5
   beta: 0.3
   passes: 2
+  keep_start: false
 milp_learner: null
 qcqp_learner: null
 exchange:
