@@ -135,7 +135,8 @@ fig-mvc: install
 	$(PY) scripts/comb_table.py --family mvc --results results --out results/tables --figure results/figures/mvc.png --whole-scales
 
 # Risk-aware path planning (Section 6.3). The smoke run takes a few minutes on 2 cores.
-PATH_METHODS := copier,single,retrospective,scip,scip_qcqp,scip_sum
+# the learned methods last but copier: they copy its round 0 (docs/mvc.md)
+PATH_METHODS := copier,scip,scip_qcqp,scip_sum,single,retrospective
 smoke-path: install
 	$(VENV)/bin/copier-run -m hydra/launcher=joblib env=path_planning experiment=path_smoke method=$(PATH_METHODS) \
 	    results_dir=results/runs/path-smoke
@@ -150,7 +151,7 @@ PATH_LEARNED := copier,single,retrospective
 reproduce-path: install
 	$(VENV)/bin/copier-run env=path_planning experiment=path_figure method=labels
 	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure method=$(PATH_ALL)
-	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure seed=$(PATH_SEEDS) method=$(PATH_LEARNED)
+	$(VENV)/bin/copier-run -m env=path_planning experiment=path_figure method=$(PATH_LEARNED) seed=$(PATH_SEEDS)
 	$(MAKE) table-path fig-path
 
 # The two map generators measured: blocked straight lines, MILP sizes, solves (results/path/path_maps.csv).
