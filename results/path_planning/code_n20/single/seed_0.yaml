@@ -10,15 +10,15 @@ env:
   qcqp_node_budget: 5000
   instance_seed: 0
   sizes:
-    labelled: 10
-    unlabelled: 20
-    validation: 5
-    test: 20
+    labelled: 15
+    unlabelled: 60
+    validation: 25
+    test: 50
   rounds: 4
   label_time_limit: 10.0
   best_time_limit: 10.0
   label_jobs: 2
-  data_dir: results/path_planning
+  data_dir: results/path_planning/maps150
   eval_split: null
 views:
   split: default
@@ -60,6 +60,7 @@ milp_learner:
   patience: 5
   beta: 0.3
   passes: 2
+  keep_start: true
 qcqp_learner:
   hidden:
   - 32
@@ -69,6 +70,7 @@ qcqp_learner:
   patience: 5
   beta: 0.3
   passes: 2
+  keep_start: true
 exchange:
   mode: interactive
   loss: kl
@@ -86,6 +88,6 @@ eval_every: 10
 checkpoint_every: 10
 torch_threads: 1
 results_dir: results
-overwrite: true
+overwrite: false
 quiet: false
 logger: csv
