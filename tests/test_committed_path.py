@@ -21,8 +21,11 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 RUNS = RESULTS / "path_planning" / "code_n20"
 METHODS = ("copier", "single", "retrospective", "scip", "scip_qcqp", "scip_sum")
-#: every committed run: each method at seed 0, the learned ones at training seeds 1 and 2 too (the maps fixed)
-RUN_SEEDS = [(m, 0) for m in METHODS] + [(m, s) for s in (1, 2) for m in ("copier", "single", "retrospective")]
+#: the learned methods' training seeds committed beyond seed 0 (the maps fixed); issue 17 asks for 1 and 2,
+#: each joins main once copier, single and retrospective all have it whole (the tables take complete runs only)
+TRAINING_SEEDS: tuple[int, ...] = ()
+#: every committed run: each method at seed 0, the learned ones at TRAINING_SEEDS too
+RUN_SEEDS = [(m, 0) for m in METHODS] + [(m, s) for s in TRAINING_SEEDS for m in ("copier", "single", "retrospective")]
 
 
 def _plan(method: str, seed: int = 0):
@@ -45,6 +48,9 @@ def test_every_method_is_committed_at_the_documented_scale():
         assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (15, 60, 25, 50)
         test = rows[rows["split"] == "test"]
         assert test["map"].nunique() == 50, method
+        # every committed run is one the tests below check: no seed lands unchecked
+        seeds = {int(p.stem.split("_")[1]) for p in (RUNS / method).glob("seed_*.json")}
+        assert seeds == ({0, *TRAINING_SEEDS} if method in ("copier", "single", "retrospective") else {0}), method
 
 
 @pytest.mark.parametrize("method,seed", RUN_SEEDS)
