@@ -60,6 +60,15 @@ def _python_default_warnings() -> None:
     getattr(warnings, "onceregistry", {}).clear()
 
 
+def _stop_loky_workers() -> None:
+    # Hydra's joblib launcher leaves loky's reusable workers idle; the interpreter's exit stops them
+    # (loky registers that with threading._register_atexit, not atexit), which this fork's os._exit
+    # skips, so without this they outlived every test run until loky's 300 s idle timeout.
+    loky = sys.modules.get("joblib.externals.loky.reusable_executor")
+    if loky is not None and loky._executor is not None:
+        loky._executor.shutdown(wait=True, kill_workers=True)
+
+
 def _child(cwd: Path, argv: list[str], env: dict[str, str], out: int, err: int) -> int:
     os.chdir(cwd)
     os.environ.clear()
@@ -92,6 +101,7 @@ def _child(cwd: Path, argv: list[str], env: dict[str, str], out: int, err: int) 
             code = entry()
         finally:
             atexit._run_exitfuncs()
+            _stop_loky_workers()
     except SystemExit as exc:
         code = exc.code
     except BaseException:  # as the interpreter does with an uncaught exception
