@@ -285,10 +285,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", type=Path, default=Path("results"))
     p.add_argument("--out", type=Path, default=Path("results/tables"))
     p.add_argument("--whole-scales", action="store_true",
-                   help="the reported figure: a scale only when every method's run there is complete")
+                   help="the reported figure: a scale only when every method's run there is complete, a "
+                        "training seed only when every learned method's is; runs in progress left out")
     a = p.parse_args(argv)
-    d = comb_table.load(a.results, a.family)
-    rows = compute(d[d["scale"].isin(comb_table.whole_scales(d, a.family))] if a.whole_scales else d, a.family)
+    d = comb_table.reported(a.results, a.family) if a.whole_scales else comb_table.load(a.results, a.family)
+    rows = compute(d, a.family)
     write_all(a.out, {f"{OUTNAME[a.family]}.md": markdown(rows, a.family),
                       f"{OUTNAME[a.family]}.csv": tidy_csv(rows, CSV_COLUMNS)})
     return 0

@@ -2,8 +2,10 @@
 
 ``--family mvc`` (Figure 5, test graphs) or ``--family path_planning`` (the path-planning figure,
 test maps). Reads ``<results>/<family>/<scale>/<method>/seed_<n>.csv``
-(``copier_run.combinatorial.experiment``), refuses any run that is not complete or whose records
-do not hold (``copier_run.combinatorial.verify``: one line per run naming the file, exit 1), and for every test
+(``copier_run.combinatorial.experiment``), refuses any run whose records do not hold
+(``copier_run.combinatorial.verify``: one line per run naming the file, exit 1) or that is not complete
+(with ``--whole-scales``, the reported figure, a run still in progress is left out instead, one line
+saying so: :func:`reported`), and for every test
 instance i of seed n computes (obj(method, i) - obj(CoPiEr Final, i)) / obj(CoPiEr Final, i)
 against the copier run of the same seed; a method's cell pools its (seed, instance) values: mean,
 sample std, n, IQM with a 95% percentile bootstrap interval (the control table's ``summary``), the
@@ -64,7 +66,7 @@ OUTNAME = {"mvc": "mvc", "path_planning": "path"}
 COLUMNS = ["scale", "method", "mean", "std", "n", "iqm", "ci_low", "ci_high", "primal_gap_mean", "infeasible"]
 
 
-def load(results: Path, family: str = "mvc", split: str = "test") -> pd.DataFrame:
+def load(results: Path, family: str = "mvc", split: str = "test", partial: str = "error") -> pd.DataFrame:
     """Final rows (``split``: test, or validation for a settings sweep) of every run: scale, run,
     seed, instance, method, objective, gap.
 
@@ -72,7 +74,9 @@ def load(results: Path, family: str = "mvc", split: str = "test") -> pd.DataFram
     check a rerun of the run makes): every solution file passes its checker and the CSV is the one
     its solution files give. Anything else is printed, one line per run naming the file and what is
     wrong, and nothing is tabled (exit 1): a table is never built from damage, nor from fewer runs
-    than there are."""
+    than there are. ``partial="skip"`` leaves a run that is not complete out with one line instead (its
+    records are checked by tests/test_committed_*.py, and by the run when it resumes): the reported
+    figure, where runs in progress are committed so that a later session can finish them."""
     from copier_run.combinatorial import verify
     from copier_run.combinatorial.experiment import eval_split
     from copier_run.errors import DamagedError, RunError
@@ -83,6 +87,9 @@ def load(results: Path, family: str = "mvc", split: str = "test") -> pd.DataFram
         csv_path, meta_path = stem.with_suffix(".csv"), stem.with_suffix(".json")
         try:
             plan, meta = verify.load_plan(stem, root=results.parent)
+            if meta.get("status") != "complete" and partial == "skip":
+                print(f"comb_table: {csv_path} left out: a run in progress (status {meta.get('status')!r})", file=sys.stderr)
+                continue
             if meta.get("status") != "complete":
                 raise DamagedError(f"{csv_path}: partial run: {meta_path.name} has status {meta.get('status')!r}, not 'complete'")
             if eval_split(plan.cfg.env) != split:  # a sweep's run among reported ones, or the reverse
@@ -142,6 +149,30 @@ def whole_scales(d: pd.DataFrame, family: str = "mvc") -> list[str]:
         else:
             out.append(scale)
     return out
+
+
+def whole_seeds(d: pd.DataFrame, family: str = "mvc") -> pd.DataFrame:
+    """``d`` without the trained runs' rows of any (scale, seed) that not every reported trained run has
+    completed (a seed's verdicts compare the learned methods of that seed, so a seed is reported
+    whole or not at all), with a line saying which runs it waits for."""
+    trained = {run for (run, _), _ in LABELS[family]} - OPTIONAL_RUNS - UNTRAINED
+    keep = pd.Series(True, index=d.index)
+    for scale in sorted(d["scale"].unique()):
+        at = d[(d["scale"] == scale) & d["run"].isin(trained)]
+        for seed in sorted(at["seed"].unique()):
+            missing = sorted(trained - set(at.loc[at["seed"] == seed, "run"]))
+            if missing:
+                print(f"comb_table: scale {scale} seed {seed} left out: no complete run of {', '.join(missing)} yet",
+                      file=sys.stderr)
+                keep &= ~((d["scale"] == scale) & d["run"].isin(trained) & (d["seed"] == seed))
+    return d[keep]
+
+
+def reported(results: Path, family: str = "mvc") -> pd.DataFrame:
+    """The reported figure's rows (``--whole-scales``): runs in progress left out, then every seed that
+    is not whole, then every scale that some reported run has not reached."""
+    d = whole_seeds(load(results, family, partial="skip"), family)
+    return d[d["scale"].isin(whole_scales(d, family))]
 
 
 def compute(d: pd.DataFrame, family: str = "mvc") -> list[dict]:
@@ -207,10 +238,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("results/tables"))
     p.add_argument("--figure", type=Path, default=None, help="also write the bar chart (a .png path)")
     p.add_argument("--whole-scales", action="store_true",
-                   help="the reported figure: table a scale only when every method's run there is complete")
+                   help="the reported figure: a scale only when every method's run there is complete, a "
+                        "training seed only when every learned method's is; runs in progress left out")
     a = p.parse_args(argv)
-    d = load(a.results, a.family)
-    table = compute(d[d["scale"].isin(whole_scales(d, a.family))] if a.whole_scales else d, a.family)
+    table = compute(reported(a.results, a.family) if a.whole_scales else load(a.results, a.family), a.family)
     a.out.mkdir(parents=True, exist_ok=True)
     (a.out / f"{OUTNAME[a.family]}.md").write_text(markdown(table))
     pd.DataFrame(table, columns=COLUMNS).to_csv(a.out / f"{OUTNAME[a.family]}.csv", index=False)

@@ -207,6 +207,22 @@ def test_a_damaged_run_writes_no_claims(results, tmp_path):
     assert not (tmp_path / "tables").exists()
 
 
+def test_whole_seeds_reports_a_training_seed_only_when_every_learned_run_has_it(capsys):
+    # 100-200: copier, single, retrospective at seeds 0 and 1, copier and single alone at seed 2;
+    # 200-300: seed 0 only. scip (untrained, seed 0) is never dropped: it stands for every seed.
+    rows = ([{"scale": "100-200", "run": r, "seed": s} for s in (0, 1) for r in ("copier", "single", "retrospective")]
+            + [{"scale": "100-200", "run": r, "seed": 2} for r in ("copier", "single")]
+            + [{"scale": "100-200", "run": "scip", "seed": 0}]
+            + [{"scale": "200-300", "run": r, "seed": 0} for r in ("copier", "single", "retrospective", "scip")])
+    d = pd.DataFrame(rows)
+    kept = cc.comb_table.whole_seeds(d, "mvc")
+    # by hand: every row but the two of 100-200's seed 2
+    assert sorted(map(tuple, kept[["scale", "run", "seed"]].values.tolist())) == sorted(
+        (r["scale"], r["run"], r["seed"]) for r in rows if not (r["scale"] == "100-200" and r["seed"] == 2))
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "comb_table: scale 100-200 seed 2 left out: no complete run of retrospective yet"]
+
+
 def test_whole_scales_leaves_out_a_scale_that_some_method_has_not_reached(capsys):
     # 200-300: every reported run but gurobi (an optional licence); 300-400: copier and scip only
     every = ["copier", "single", "retrospective", "scip", "approx", "oracle", "greedy", "greedy_pruned"]

@@ -69,14 +69,14 @@ class Case:
     def rerun(self):
         return run_cli(self.tmp, *self.args, res=self.res)
 
-    def table(self, capsys) -> tuple[int, list[str], Path]:
+    def table(self, capsys, *extra: str) -> tuple[int, list[str], Path]:
         spec = importlib.util.spec_from_file_location("comb_table_under_test", SCRIPT)
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
         out = self.tmp / "tables"
         capsys.readouterr()
         try:
-            code = mod.main(["--family", FAMILIES[self.family][2], "--results", str(self.res), "--out", str(out)])
+            code = mod.main(["--family", FAMILIES[self.family][2], "--results", str(self.res), "--out", str(out), *extra])
         except SystemExit as e:
             code = e.code
         return code, capsys.readouterr().err.strip().splitlines(), out
@@ -276,6 +276,12 @@ def test_the_table_refuses_a_partial_run_and_records_without_their_config(built,
     meta_path.write_text(json.dumps({**meta, "status": "interrupted"}))
     code, lines, out = c.table(capsys)
     assert code == 1 and lines == [f"comb_table: error: {c.csv}: partial run: seed_0.json has status 'interrupted', not 'complete'"]
+    assert not out.exists()
+    # the reported figure (make table-mvc: --whole-scales) leaves a run in progress out, saying so;
+    # here it is the only run, so there is nothing to table
+    code, lines, out = c.table(capsys, "--whole-scales")
+    assert lines == [f"comb_table: {c.csv} left out: a run in progress (status 'interrupted')"]
+    assert code == f"comb_table: no complete mvc runs under {c.res / 'mvc'}"  # SystemExit's message: exit 1
     assert not out.exists()
     meta_path.write_text(json.dumps(meta))
     cfg_path.unlink()

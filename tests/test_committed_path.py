@@ -21,19 +21,23 @@ ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 RUNS = RESULTS / "path_planning" / "code_n20"
 METHODS = ("copier", "single", "retrospective", "scip", "scip_qcqp", "scip_sum")
-#: the learned methods' training seeds committed beyond seed 0 (the maps fixed); issue 17 asks for 1 and 2,
-#: each joins main once copier, single and retrospective all have it whole (the tables take complete runs only)
-TRAINING_SEEDS: tuple[int, ...] = ()
-#: every committed run: each method at seed 0, the learned ones at TRAINING_SEEDS too
-RUN_SEEDS = [(m, 0) for m in METHODS] + [(m, s) for s in TRAINING_SEEDS for m in ("copier", "single", "retrospective")]
+LEARNED = ("copier", "single", "retrospective")
+#: the learned methods' training seeds (the maps fixed): issue 17 asks for 0, 1 and 2. A seed's runs are
+#: committed one by one as they complete (or part-way, to be resumed); the tables take a seed once all
+#: three learned runs have it complete (comb_table.whole_seeds)
+TRAINING_SEEDS = (0, 1, 2)
+#: every committed run with solutions, found on disk, so that none lands unchecked (gurobi's rows are
+#: all skipped by the licence: no path to check)
+RUN_SEEDS = sorted((p.parent.name, int(p.stem.split("_")[1])) for p in RUNS.glob("*/seed_*.json") if p.parent.name != "gurobi")
 
 
-def _plan(method: str, seed: int = 0):
+def _plan(method: str, seed: int = 0, complete: bool = True):
     from copier_run.combinatorial.path_run import make_path_plan
     from copier_run.config import load_saved
 
     stem = RUNS / method / f"seed_{seed}"
-    assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
+    status = json.loads(stem.with_suffix(".json").read_text())["status"]
+    assert status == "complete" or (not complete and status in ("interrupted", "running")), (stem, status)
     cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(RESULTS / "path_planning" / "maps150")  # the committed maps, wherever the clone is
     return make_path_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
@@ -48,9 +52,9 @@ def test_every_method_is_committed_at_the_documented_scale():
         assert (env.sizes.labelled, env.sizes.unlabelled, env.sizes.validation, env.sizes.test) == (15, 60, 25, 50)
         test = rows[rows["split"] == "test"]
         assert test["map"].nunique() == 50, method
-        # every committed run is one the tests below check: no seed lands unchecked
-        seeds = {int(p.stem.split("_")[1]) for p in (RUNS / method).glob("seed_*.json")}
-        assert seeds == ({0, *TRAINING_SEEDS} if method in ("copier", "single", "retrospective") else {0}), method
+        # the untrained methods run once (their seed is no learner's); the learned ones at the training seeds
+        seeds = {s for m, s in RUN_SEEDS if m == method}
+        assert seeds <= set(TRAINING_SEEDS) if method in LEARNED else seeds == {0}, (method, seeds)
 
 
 @pytest.mark.parametrize("method,seed", RUN_SEEDS)
@@ -61,7 +65,7 @@ def test_every_committed_path_passes_the_checker_and_costs_its_length(method, se
     from copier_run.combinatorial import path_check
     from copier_run.combinatorial.path_run import PATH, plan_spec
 
-    plan, rows = _plan(method, seed)
+    plan, rows = _plan(method, seed, complete=False)  # a run in progress too: its paths so far
     spec = plan_spec(plan.cfg.env)
     maps = {m.name: m for split in PATH.instances(plan).values() for m in split}
     rows = rows.set_index(["round", "map", "method"])
