@@ -176,6 +176,40 @@ def test_killed_mid_round_resumes_at_its_instance_and_matches_an_uninterrupted_r
     assert table(stem.with_suffix(".csv")) == table(ref_stem.with_suffix(".csv"))
 
 
+def test_a_clone_of_a_committed_run_in_progress_learns_round_0_again_and_matches_an_uninterrupted_run(mvc_run, tmp_path):
+    """What a fresh clone holds of a run committed part-way: the solutions and round 0's models, not
+    the ILP view's DAgger pairs (.gitignore). Resuming after round 0 without them would start DAgger
+    afresh and make another run; the run learns round 0 again instead, keeping the solutions on disk."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from test_cli import child_env
+
+    r0, ref_stem, data = mvc_run
+    res = tmp_path / "res"
+    args = [*TINY_MVC, f"env.data_dir={data.parent.parent}", f"results_dir={res}"]
+    p = subprocess.run([sys.executable, "-c", KILLER, *args], cwd=tmp_path, capture_output=True, text=True,
+                       env={**child_env(), "COPIER_TEST_KILL_AT": "3"}, timeout=600)
+    assert p.returncode == -signal.SIGKILL, p.stderr[-2000:]
+    stem = res / "mvc" / "20-40" / "copier" / "seed_0"
+    pairs = stem.with_suffix(".models") / "round_0" / "ilp.pairs.pt"
+    assert pairs.exists() and (stem.with_suffix(".models") / "round_0" / "ilp.pt").exists()
+    pairs.unlink()  # as git leaves it
+    for lock in res.rglob("*.lock"):
+        lock.unlink()
+    before = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
+    r = ok(run_cli(tmp_path, *[a for a in args if a != "quiet=true"]))
+    assert "the models after round 0 lack DAgger's pairs" in r.stdout and "learning again from round 0" in r.stdout
+    assert pairs.exists()
+    after = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
+    assert all(after[q] == t for q, t in before.items()), "a solution on disk was solved again"
+    with open(stem.with_suffix(".csv"), newline="") as f, open(ref_stem.with_suffix(".csv"), newline="") as g:
+        keys = ("round", "split", "graph", "method", "objective", "nodes", "gap")
+        assert [tuple(r[k] for k in keys) for r in csv.DictReader(f)] == [tuple(r[k] for k in keys) for r in csv.DictReader(g)]
+
+
 def test_gurobi_at_the_same_node_budget_gives_checked_covers(tmp_path, mvc_run):
     pytest.importorskip("gurobipy", reason="gurobipy not installed: pip install -c constraints.txt -e '.[gurobi]'")
     r0, _, data = mvc_run

@@ -184,10 +184,22 @@ def save_models(plan: CombPlan, rnd: int, views) -> None:
     (d / MARKER).write_text("ok\n")
 
 
-def last_round(plan: CombPlan) -> int:
-    """The last round whose models are completely on disk (-1: none)."""
+def view_files(view, folder: Path) -> list[Path]:
+    """What a view's save writes in a models folder: a ranker keeps DAgger's pairs beside its model, and
+    later rounds train on them, so a round without them (a committed one: they are not committed) is
+    no round to continue from."""
+    from copier_run.combinatorial.bnb_view import BnbView, pairs_path
+
+    model = folder / f"{view.name}.pt"
+    return [model, pairs_path(model)] if isinstance(view, BnbView) else [model]
+
+
+def last_round(plan: CombPlan, views=()) -> int:
+    """The last round whose models are completely on disk (-1: none); with ``views``, only a round that
+    holds every file of each of them (:func:`view_files`) counts."""
     root = plan.stem.with_suffix(".models")
-    done = [int(p.name.split("_")[1]) for p in root.glob("round_*") if (p / MARKER).exists()] if root.exists() else []
+    done = [int(p.name.split("_")[1]) for p in root.glob("round_*")
+            if (p / MARKER).exists() and all(f.exists() for v in views for f in view_files(v, p))] if root.exists() else []
     return max(done, default=-1)
 
 
@@ -473,7 +485,10 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
     say(f"labels ready ({meta['labelling_s']:.0f} s)")
     unlabelled = sets["unlabelled"]
     batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled and env.rounds else [[]] * env.rounds
-    done = last_round(plan)
+    done = last_round(plan, views)
+    if done < last_round(plan):  # e.g. a clone of a committed run in progress: its models, not their pairs
+        say(f"the models after round {last_round(plan)} lack DAgger's pairs (they are not committed): "
+            f"learning again from round {done + 1}, the solutions on disk reused")
     if done < 0 and views:  # a sibling run's round 0 and round-1 solves, when it made the same ones
         from copier_run.combinatorial.reuse import adopt_round_0
 

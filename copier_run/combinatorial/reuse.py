@@ -22,22 +22,14 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from copier_run.combinatorial.bnb_view import BnbView, pairs_path
-from copier_run.combinatorial.experiment import MARKER, CombPlan, _read_meta, comparable, models_dir, solution_path
+from copier_run.combinatorial.experiment import (MARKER, CombPlan, _read_meta, comparable, models_dir, solution_path,
+                                                  view_files)
 from copier_run.config import saved_config
 from copier_run.records import diff_configs
 
 
 def _without_method(d: dict) -> dict:
     return {k: v for k, v in d.items() if k != "method"}
-
-
-def _files(view, folder: Path) -> list[Path]:
-    """What a view's save writes in a models folder: a ranker keeps DAgger's pairs beside its model, and
-    later rounds train on them, so a round 0 without them (a committed one: they are not committed) is
-    no round 0 to continue from."""
-    model = folder / f"{view.name}.pt"
-    return [model, pairs_path(model)] if isinstance(view, BnbView) else [model]
 
 
 def sibling(plan: CombPlan, views: list) -> Path | None:
@@ -55,7 +47,7 @@ def sibling(plan: CombPlan, views: list) -> Path | None:
         src = stem.with_suffix(".models") / "round_0"
         if not (src / MARKER).exists() or not stem.with_suffix(".yaml").exists():
             continue
-        if all(f.exists() for v in views for f in _files(v, src)) and not diff_configs(
+        if all(f.exists() for v in views for f in view_files(v, src)) and not diff_configs(
                 _without_method(comparable(plan, saved_config(stem.with_suffix(".yaml")))), mine):
             return stem
     return None
@@ -72,7 +64,7 @@ def adopt_round_0(plan: CombPlan, views: list, batch: list, meta: dict) -> str |
     shutil.rmtree(dst, ignore_errors=True)
     dst.mkdir(parents=True)
     for v in views:
-        for f in _files(v, src):
+        for f in view_files(v, src):
             shutil.copyfile(f, dst / f.name)
     other = stem.parent.name
     sib = CombPlan(plan.cfg, stem, plan.data, plan.problem)
