@@ -33,14 +33,21 @@ RUN_SEEDS = sorted((p.parent.name, int(p.stem.split("_")[1])) for p in RUNS.glob
 
 def _plan(method: str, seed: int = 0, complete: bool = True):
     from copier_run.combinatorial.path_run import make_path_plan
-    from copier_run.config import load_saved
 
     stem = RUNS / method / f"seed_{seed}"
     status = json.loads(stem.with_suffix(".json").read_text())["status"]
     assert status == "complete" or (not complete and status in ("interrupted", "running")), (stem, status)
+    if status != "complete" and not stem.with_suffix(".csv").exists():  # stopped before its first round's end
+        return make_path_plan(_saved(stem)), pd.DataFrame(columns=["round", "map", "method", "objective"])
+    return make_path_plan(_saved(stem)), pd.read_csv(stem.with_suffix(".csv"))
+
+
+def _saved(stem: Path):
+    from copier_run.config import load_saved
+
     cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(RESULTS / "path_planning" / "maps150")  # the committed maps, wherever the clone is
-    return make_path_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
+    return cfg
 
 
 def test_every_method_is_committed_at_the_documented_scale():
@@ -66,6 +73,7 @@ def test_every_committed_path_passes_the_checker_and_costs_its_length(method, se
     from copier_run.combinatorial.path_run import PATH, plan_spec
 
     plan, rows = _plan(method, seed, complete=False)  # a run in progress too: its paths so far
+    complete = json.loads(plan.stem.with_suffix(".json").read_text())["status"] == "complete"
     spec = plan_spec(plan.cfg.env)
     maps = {m.name: m for split in PATH.instances(plan).values() for m in split}
     rows = rows.set_index(["round", "map", "method"])
@@ -73,13 +81,15 @@ def test_every_committed_path_passes_the_checker_and_costs_its_length(method, se
     for p in sorted(plan.stem.with_suffix(".solutions").rglob("*.json")):
         d = json.loads(p.read_text())
         rnd = int(p.parent.parent.name.split("_")[1])
-        row = rows.loc[(rnd, d["map"], d["method"])]
+        key = (rnd, d["map"], d["method"])
+        # a run in progress writes its CSV at each round's end: the round it is in has no rows yet
+        row = rows.loc[key] if complete or key in rows.index else None
         if d["cost"] is None:
-            assert math.isnan(row["objective"])
+            assert row is None or math.isnan(row["objective"])
             continue
         v = path_check.check_path(maps[d["map"]].m, d["waypoints"], d["cost"], spec)
         assert v.feasible, (p, v.reason)
-        assert row["objective"] == d["cost"], p
+        assert row is None or row["objective"] == d["cost"], p
         n += 1
     assert n > 0
 
