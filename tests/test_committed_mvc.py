@@ -25,32 +25,49 @@ BUDGETS = {"100-200": 100, "200-300": 200, "300-400": 300, "400-500": 400}
 SCALES = sorted({p.parent.parent.name for p in (RESULTS / "mvc").glob("*/*/seed_0.json")})
 
 
+def _complete(scale: str, method: str, seed: int = 0) -> bool:
+    meta = RESULTS / "mvc" / scale / method / f"seed_{seed}.json"
+    return meta.exists() and json.loads(meta.read_text())["status"] == "complete"
+
+
+#: the scales every method of Figure 5 has completed at seed 0 (the table's); a larger scale takes several
+#: sessions, so its runs are committed one by one as they complete (or part-way, to be resumed)
+WHOLE = [s for s in SCALES if all(_complete(s, m) for m in METHODS)]
+#: (scale, method) of every complete committed run of an untrained baseline
+BASELINES = [(s, m) for s in SCALES for m in ("approx", "greedy", "greedy_pruned", "scip", "oracle") if _complete(s, m)]
+
+
 #: (scale, training seed) whose copier round-0 models are committed (each seed's round 1 is re-run from them)
 MODEL_SEEDS = sorted((p.parents[3].name, int(p.parents[1].name.removeprefix("seed_").removesuffix(".models")))
-                     for p in (RESULTS / "mvc").glob("*/copier/seed_*.models/round_0/COMPLETE"))
+                     for p in (RESULTS / "mvc").glob("*/copier/seed_*.models/round_0/COMPLETE")
+                     if _complete(p.parents[3].name, "copier", int(p.parents[1].name.removeprefix("seed_").removesuffix(".models"))))
 
 
-def _plan(method: str, seed: int = 0, scale: str = "100-200"):
+def _plan(method: str, seed: int = 0, scale: str = "100-200", complete: bool = True):
     from copier_run.combinatorial.mvc_run import make_mvc_plan
     from copier_run.config import load_saved
 
     stem = RESULTS / "mvc" / scale / method / f"seed_{seed}"
-    assert json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
+    assert not complete or json.loads(stem.with_suffix(".json").read_text())["status"] == "complete"
     cfg = load_saved(stem.with_suffix(".yaml"))
     cfg.env.data_dir = str(RESULTS / "mvc")  # the committed instances, wherever the clone is
-    return make_mvc_plan(cfg), pd.read_csv(stem.with_suffix(".csv"))
+    return make_mvc_plan(cfg), (pd.read_csv(stem.with_suffix(".csv")) if complete else None)
 
 
 def test_the_smallest_scale_is_committed():
-    assert "100-200" in SCALES and set(SCALES) <= set(BUDGETS), SCALES
+    assert "100-200" in WHOLE and "200-300" in WHOLE and set(SCALES) <= set(BUDGETS), SCALES
 
 
 @pytest.mark.parametrize("scale", SCALES)
 def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes(scale):
     for method in METHODS:
         seeds = sorted(int(p.stem.removeprefix("seed_")) for p in (RESULTS / "mvc" / scale / method).glob("seed_*.json"))
-        assert 0 in seeds, (scale, method)
+        assert 0 in seeds or scale not in WHOLE, (scale, method)
         for seed in seeds:  # every committed training seed of a learned method, on the same graphs
+            if not _complete(scale, method, seed):  # in progress: its settings only (the table leaves it out)
+                env = _plan(method, seed, scale, complete=False)[0].cfg.env
+                assert env.scale == scale and env.node_budget == BUDGETS[scale] and env.rounds == 4, (scale, method)
+                continue
             plan, rows = _plan(method, seed, scale)
             env = plan.cfg.env
             assert env.scale == scale
@@ -82,14 +99,12 @@ def test_docs_mvc_page_copies_the_generated_mvc_tables():
     assert_docs_copy(("mvc.md", "mvc_claims.md", "mvc_labels.md"), "make table-mvc")
 
 
-@pytest.mark.parametrize("scale", SCALES)
-@pytest.mark.parametrize("method,n", [("approx", 45), ("greedy", 45), ("greedy_pruned", 45), ("scip", 3),
-                                      ("oracle", 1)])
-def test_committed_baseline_rows_are_what_the_code_solves(method, n, scale):
+@pytest.mark.parametrize("scale,method", BASELINES)
+def test_committed_baseline_rows_are_what_the_code_solves(scale, method):
     from copier_run.combinatorial.mvc_run import MVC
 
-    if scale != "100-200" and method in ("scip", "oracle"):
-        n = 1  # a larger scale's budgeted solve is slower; the greedy baselines stay at all 45
+    # a budgeted solve is slow (at 100-200 three of scip's, one oracle's; one each above); greedy's all 45
+    n = {"scip": 3 if scale == "100-200" else 1, "oracle": 1}.get(method, 45)
     plan, rows = _plan(method, 0, scale)
     graphs = MVC.instances(plan)["test"][:n]
     test = rows[(rows["split"] == "test") & (rows["method"] == method)].set_index("graph")
@@ -99,7 +114,7 @@ def test_committed_baseline_rows_are_what_the_code_solves(method, n, scale):
 
 
 def test_every_committed_scale_has_its_copier_round_0_models():
-    assert {scale for scale, _ in MODEL_SEEDS} == set(SCALES), (MODEL_SEEDS, SCALES)
+    assert {scale for scale, _ in MODEL_SEEDS} >= set(WHOLE), (MODEL_SEEDS, WHOLE)
 
 
 @pytest.mark.parametrize("scale,seed", MODEL_SEEDS)
