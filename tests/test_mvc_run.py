@@ -147,8 +147,9 @@ entry()
 """
 
 
-def test_killed_mid_round_resumes_at_its_instance_and_matches_an_uninterrupted_run(mvc_run, tmp_path):
-    import os
+def _killed_at_the_third_round_1_solve(mvc_run, tmp_path):
+    """The tiny copier run killed (SIGKILL) as its third round-1 solution is about to be written:
+    (args to resume it, its stem, the uninterrupted run's stem, a snapshot of its solution files)."""
     import signal
     import subprocess
     import sys
@@ -164,50 +165,39 @@ def test_killed_mid_round_resumes_at_its_instance_and_matches_an_uninterrupted_r
     stem = res / "mvc" / "20-40" / "copier" / "seed_0"
     before = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
     assert len([q for q in before if "round_1" in str(q)]) == 2  # killed before the third
+    return args, stem, ref_stem, before
+
+
+def _same_table(a: Path, b: Path) -> bool:
+    keys = ("round", "split", "graph", "method", "objective", "nodes", "gap")
+    with open(a, newline="") as f, open(b, newline="") as g:
+        return [tuple(r[k] for k in keys) for r in csv.DictReader(f)] == [tuple(r[k] for k in keys) for r in csv.DictReader(g)]
+
+
+def test_killed_mid_round_resumes_at_its_instance_and_matches_an_uninterrupted_run(mvc_run, tmp_path):
+    args, stem, ref_stem, before = _killed_at_the_third_round_1_solve(mvc_run, tmp_path)
     ok(run_cli(tmp_path, *args))
     after = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
     assert all(after[q] == t for q, t in before.items()), "a solution on disk was solved again"
-
-    def table(path):
-        with open(path, newline="") as f:
-            return [(row["round"], row["split"], row["graph"], row["method"], row["objective"], row["nodes"], row["gap"])
-                    for row in csv.DictReader(f)]
-
-    assert table(stem.with_suffix(".csv")) == table(ref_stem.with_suffix(".csv"))
+    assert _same_table(stem.with_suffix(".csv"), ref_stem.with_suffix(".csv"))
 
 
 def test_a_clone_of_a_committed_run_in_progress_learns_round_0_again_and_matches_an_uninterrupted_run(mvc_run, tmp_path):
     """What a fresh clone holds of a run committed part-way: the solutions and round 0's models, not
     the ILP view's DAgger pairs (.gitignore). Resuming after round 0 without them would start DAgger
     afresh and make another run; the run learns round 0 again instead, keeping the solutions on disk."""
-    import os
-    import signal
-    import subprocess
-    import sys
-
-    from test_cli import child_env
-
-    r0, ref_stem, data = mvc_run
-    res = tmp_path / "res"
-    args = [*TINY_MVC, f"env.data_dir={data.parent.parent}", f"results_dir={res}"]
-    p = subprocess.run([sys.executable, "-c", KILLER, *args], cwd=tmp_path, capture_output=True, text=True,
-                       env={**child_env(), "COPIER_TEST_KILL_AT": "3"}, timeout=600)
-    assert p.returncode == -signal.SIGKILL, p.stderr[-2000:]
-    stem = res / "mvc" / "20-40" / "copier" / "seed_0"
+    args, stem, ref_stem, before = _killed_at_the_third_round_1_solve(mvc_run, tmp_path)
     pairs = stem.with_suffix(".models") / "round_0" / "ilp.pairs.pt"
     assert pairs.exists() and (stem.with_suffix(".models") / "round_0" / "ilp.pt").exists()
     pairs.unlink()  # as git leaves it
-    for lock in res.rglob("*.lock"):
+    for lock in stem.parent.rglob("*.lock"):
         lock.unlink()
-    before = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
     r = ok(run_cli(tmp_path, *[a for a in args if a != "quiet=true"]))
     assert "the models after round 0 lack DAgger's pairs" in r.stdout and "learning again from round 0" in r.stdout
     assert pairs.exists()
     after = {q: q.stat().st_mtime_ns for q in stem.with_suffix(".solutions").rglob("*.json")}
     assert all(after[q] == t for q, t in before.items()), "a solution on disk was solved again"
-    with open(stem.with_suffix(".csv"), newline="") as f, open(ref_stem.with_suffix(".csv"), newline="") as g:
-        keys = ("round", "split", "graph", "method", "objective", "nodes", "gap")
-        assert [tuple(r[k] for k in keys) for r in csv.DictReader(f)] == [tuple(r[k] for k in keys) for r in csv.DictReader(g)]
+    assert _same_table(stem.with_suffix(".csv"), ref_stem.with_suffix(".csv"))
 
 
 def test_gurobi_at_the_same_node_budget_gives_checked_covers(tmp_path, mvc_run):
