@@ -79,6 +79,32 @@ def test_every_method_of_figure_5_is_committed_with_the_paper_split_sizes(scale)
             assert test["objective"].notna().all(), (method, seed)
 
 
+#: every committed run of any scale, method and seed, complete or in progress (their solution files)
+RUNS_ON_DISK = sorted((p.parents[1].name, p.parent.name, int(p.stem.removeprefix("seed_")))
+                      for p in (RESULTS / "mvc").glob("*/*/seed_*.json"))
+
+
+@pytest.mark.parametrize("scale", SCALES)
+def test_every_committed_cover_covers_every_edge_of_its_graph(scale):
+    # Independent of the solver, the learners and the project's own checker (mvc.read_solution): the
+    # graph read here from its edgelist line by line, each edge looked up in the cover as a set, and the
+    # file's objective the number of distinct vertices. A run in progress is checked too (the table
+    # leaves it out, so nothing else reads its files).
+    edges = {}
+    for f in (RESULTS / "mvc" / scale / "instances_0").glob("*/*.edgelist"):
+        edges[f.stem] = [tuple(int(x) for x in line.split()[:2]) for line in f.read_text().splitlines() if line.strip()]
+    n = 0
+    for _, method, seed in [r for r in RUNS_ON_DISK if r[0] == scale]:
+        for sol in (RESULTS / "mvc" / scale / method / f"seed_{seed}.solutions").rglob("*.json"):
+            d = json.loads(sol.read_text())
+            cover = set(d["cover"])
+            assert d["objective"] == len(cover), sol
+            assert all(u in cover or v in cover for u, v in edges[d["graph"]]), sol
+            n += 1
+    # at least every test graph of every committed run (45 each; a learned run's views and Final more)
+    assert n >= 45 * len([r for r in RUNS_ON_DISK if r[0] == scale]), (scale, n)
+
+
 def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
     for script, extra in (("comb_table.py", ["--figure", str(tmp_path / "mvc.png"), "--whole-scales"]),
                           ("comb_claims.py", ["--whole-scales"])):  # as make table-mvc and fig-mvc run them
