@@ -102,11 +102,25 @@ def test_a_sibling_with_another_config_or_no_round_0_is_not_adopted(reuse_runs):
             (round_0 / "gone").rename(round_0 / gone)
 
 
+@pytest.fixture(scope="module")
+def three_validation_maps(shared_runs, tmp_path_factory):
+    """A tiny path single run with three validation maps. Whether the oracle's search of a map branches,
+    and so gives ranking pairs, turns on the last bits of its LPs: TINY_PATH's one validation map gave
+    pairs on x86_64-AuthenticAMD-avx512 (this test passed there) and gives none on avx2 (measured
+    2026-12-22; of three maps, avx2's MILP oracle gave 21 pairs on the second, none on the first)."""
+    base = tmp_path_factory.mktemp("val3")
+    args = [a if not a.startswith("env.sizes=") else "env.sizes={labelled: 2, unlabelled: 2, validation: 3, test: 2}"
+            for a in TINY_PATH]
+    ok(run_cli(base, *args, f"env.data_dir={base / 'data'}", "method=single", res=base / "res"))
+    return base / "res" / FAMILIES["path"][2] / "single" / "seed_0"
+
+
 @pytest.mark.parametrize("order", ["validation first", "model first"])
-def test_a_loaded_ranker_reuses_its_runs_validation_pairs_instead_of_solving_them_again(reuse_runs, monkeypatch, order):
+def test_a_loaded_ranker_reuses_its_runs_validation_pairs_instead_of_solving_them_again(three_validation_maps, monkeypatch,
+                                                                                        order):
     from copier_run.combinatorial import experiment, nodesel
 
-    stem = _stem(reuse_runs, "path", "alone-single", "single")
+    stem = three_validation_maps
     plan = _load_plan(stem)
     sets = plan.problem.instances(plan)
     val = [(inst, r.solution) for inst, r in plan.problem.labels(plan, "validation", sets["validation"])]
