@@ -64,9 +64,16 @@ def _stop_loky_workers() -> None:
     # Hydra's joblib launcher leaves loky's reusable workers idle; the interpreter's exit stops them
     # (loky registers that with threading._register_atexit, not atexit), which this fork's os._exit
     # skips, so without this they outlived every test run until loky's 300 s idle timeout.
-    loky = sys.modules.get("joblib.externals.loky.reusable_executor")
-    if loky is not None and loky._executor is not None:
-        loky._executor.shutdown(wait=True, kill_workers=True)
+    # As that exit does: the executor's manager thread stops its workers with a sentinel (killing them
+    # instead left their semaphores registered, and loky's resource tracker then printed "leaked
+    # semlock objects" into the run's stderr, now and then after the run's last line), then
+    # multiprocessing's finalizers unregister what the executor created.
+    executor = sys.modules.get("joblib.externals.loky.process_executor")
+    if executor is not None:
+        executor._python_exit()
+        import multiprocessing.util
+
+        multiprocessing.util._run_finalizers()
 
 
 def _child(cwd: Path, argv: list[str], env: dict[str, str], out: int, err: int) -> int:
