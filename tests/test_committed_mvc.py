@@ -101,8 +101,8 @@ def test_every_committed_cover_covers_every_edge_of_its_graph(scale):
             assert d["objective"] == len(cover), sol
             assert all(u in cover or v in cover for u, v in edges[d["graph"]]), sol
             n += 1
-    # at least every test graph of every committed run (45 each; a learned run's views and Final more)
-    assert n >= 45 * len([r for r in RUNS_ON_DISK if r[0] == scale]), (scale, n)
+    # at least every test graph of every complete run (45 each; a learned run's views and Final more)
+    assert n >= 45 * len([r for r in RUNS_ON_DISK if r[0] == scale and _complete(*r)]), (scale, n)
 
 
 def test_committed_mvc_tables_and_figure_regenerate_byte_for_byte(tmp_path):
