@@ -103,7 +103,7 @@ def test_a_sibling_with_another_config_or_no_round_0_is_not_adopted(reuse_runs):
 
 
 @pytest.fixture(scope="module")
-def three_validation_maps(shared_runs, tmp_path_factory):
+def three_validation_maps(tmp_path_factory):
     """A tiny path single run with three validation maps. Whether the oracle's search of a map branches,
     and so gives ranking pairs, turns on the last bits of its LPs: TINY_PATH's one validation map gave
     pairs on x86_64-AuthenticAMD-avx512 (this test passed there) and gives none on avx2 (measured

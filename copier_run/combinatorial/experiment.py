@@ -485,9 +485,9 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
     say(f"labels ready ({meta['labelling_s']:.0f} s)")
     unlabelled = sets["unlabelled"]
     batches = instlib.unlabelled_batches(unlabelled, env.rounds) if unlabelled and env.rounds else [[]] * env.rounds
-    done = last_round(plan, views)
-    if done < last_round(plan):  # e.g. a clone of a committed run in progress: its models, not their pairs
-        say(f"the models after round {last_round(plan)} lack DAgger's pairs (they are not committed): "
+    done, saved = last_round(plan, views), last_round(plan)
+    if done < saved:  # e.g. a clone of a committed run in progress: its models, not their pairs
+        say(f"the models after round {saved} lack DAgger's pairs (they are not committed): "
             f"learning again from round {done + 1}, the solutions on disk reused")
     if done < 0 and views:  # a sibling run's round 0 and round-1 solves, when it made the same ones
         from copier_run.combinatorial.reuse import adopt_round_0
