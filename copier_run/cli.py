@@ -43,16 +43,42 @@ CONFIGS = str(Path(__file__).resolve().parent.parent / "configs")
 #: set once a run (or a sweep) has begun in this process: a signal outside a run's own handlers no
 #: longer means that nothing was written
 STARTED = False
-#: the sweep's jobs as SweepOutcome read them at its end: [{"code": exit code or 0, "overrides": [...]}]
+#: the sweep's jobs as SweepOutcome read them at its end: [{"code": exit code or 0, "overrides": [...],
+#: "stopped": true when a signal stopped the job}]
 SWEEP_JOBS: list[dict] = []
+#: a sweep whose jobs run in other processes (joblib, submitit), while it runs in this process:
+#: {"folder": its job_outcomes folder, "stopping": the signal that stopped it, or None}
+SWEEP: dict = {}
+#: in a sweep's job_outcomes folder: the name of the signal that stopped the sweep (no job starts after it)
+STOP_FILE = "stopped"
+BASIC_LAUNCHER = "hydra._internal.core_plugins.basic_launcher.BasicLauncher"
 
 
 @dataclass
 class JobFailed:
-    """What a sweep job returns when it was refused (its line is already printed): Hydra would
-    stop collecting the other jobs' results at a raised exception, and print a traceback."""
+    """What a sweep job returns when it was refused or stopped by a signal (its line is already
+    printed): Hydra would stop collecting the other jobs' results at a raised exception, and joblib
+    would kill the jobs still running (SIGKILL: their metadata would stay ``running``)."""
 
     code: int
+    stopped: bool = False
+
+
+def outcomes_folder(hydra_cfg) -> Path:
+    """A sweep's ``job_outcomes`` folder, relative to where copier-run started (a job's cwd may differ)."""
+    return Path(str(hydra_cfg.runtime.cwd)) / str(hydra_cfg.sweep.dir) / "job_outcomes"
+
+
+def jobs_elsewhere(hydra_cfg) -> bool:
+    """Whether a sweep's jobs run in processes of their own (not Hydra's basic launcher, in this one)."""
+    return str(hydra_cfg.launcher.get("_target_", BASIC_LAUNCHER)) != BASIC_LAUNCHER
+
+
+def mark_stopped(folder: Path, signum: int) -> None:
+    """Note in the sweep's folder that a signal stopped it: the jobs that have not started yet see
+    it and do not start (the running ones got the signal too, or finish)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / STOP_FILE).write_text(signal.Signals(signum).name + "\n", encoding="utf-8")
 
 
 def mark_started() -> None:
@@ -70,6 +96,12 @@ def main(cfg: DictConfig) -> str:
 
     hc = HydraConfig.get()
     multirun = hc.mode == RunMode.MULTIRUN
+    elsewhere = multirun and jobs_elsewhere(hc)
+    if elsewhere and (outcomes_folder(hc) / STOP_FILE).exists():
+        name = (outcomes_folder(hc) / STOP_FILE).read_text(encoding="utf-8").strip()
+        print(f"copier-run: not started: the sweep was stopped ({name}); rerun the same command to run it",
+              file=sys.stderr, flush=True)
+        return JobFailed(128 + signal.Signals[name].value, stopped=True)
     try:
         plan = make_plan(cfg, list(hc.overrides.task))
         run = runner(plan)
@@ -87,6 +119,9 @@ def main(cfg: DictConfig) -> str:
             where = f"at iteration {exc.iteration}"
             then = f"resume from the checkpoint at iteration {exc.resume_from}" if exc.resume_from else "start it again (no checkpoint yet)"
         print(f"copier-run: interrupted ({exc.name}) {where}; rerun the same command to {then}", file=sys.stderr, flush=True)
+        if elsewhere:  # the sweep's other running jobs, which the signal reached too, record where they stopped
+            mark_stopped(outcomes_folder(hc), exc.signum)
+            return JobFailed(exc.exit_code, stopped=True)
         sys.exit(exc.exit_code)
 
 
@@ -102,13 +137,16 @@ class SweepOutcome(Callback):
     process reads them at the end; entry() prints the closing line and exits."""
 
     @staticmethod
-    def folder(config: DictConfig) -> Path:  # relative to where copier-run started (a job's cwd may differ)
-        return Path(str(config.hydra.runtime.cwd)) / str(config.hydra.sweep.dir) / "job_outcomes"
+    def folder(config: DictConfig) -> Path:
+        return outcomes_folder(config.hydra)
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
         mark_started()
         SWEEP_JOBS.clear()
+        SWEEP.clear()
         shutil.rmtree(self.folder(config), ignore_errors=True)  # a sweep dir given twice: this sweep's only
+        if jobs_elsewhere(config.hydra):  # a signal to this process stops the sweep, not its jobs (_stop)
+            SWEEP.update(folder=self.folder(config), stopping=None)
 
     def on_job_end(self, config: DictConfig, job_return, **kwargs) -> None:
         if config.hydra.mode != RunMode.MULTIRUN:
@@ -118,27 +156,44 @@ class SweepOutcome(Callback):
         code = value.code if isinstance(value, JobFailed) else 0 if ok else 1
         folder = self.folder(config)
         folder.mkdir(parents=True, exist_ok=True)
-        outcome = {"code": code, "overrides": list(config.hydra.overrides.task)}
+        outcome = {"code": code, "overrides": list(config.hydra.overrides.task),
+                   "stopped": isinstance(value, JobFailed) and value.stopped}
         (folder / f"{config.hydra.job.num}.json").write_text(json.dumps(outcome) + "\n", encoding="utf-8")
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
         files = sorted(self.folder(config).glob("*.json"), key=lambda f: int(f.stem))
         SWEEP_JOBS[:] = [json.loads(f.read_text(encoding="utf-8")) for f in files]
+        SWEEP.pop("folder", None)  # from here a signal stops this process again (_stop)
 
 
 def sweep_failures() -> tuple[str, int] | None:
-    """The closing line of a sweep in which jobs failed, and its exit code (the failed jobs' own
-    if they agree, else 1); None if none failed. Jobs skipped as complete or busy did not fail."""
+    """The closing line of a sweep in which jobs failed or a signal stopped it (after ``copier-run: ``),
+    and its exit code (the failed jobs' own if they agree, else 1; 128 + the signal's number for a
+    stop); None if none failed. Jobs skipped as complete or busy did not fail."""
     from copier_run.precheck import as_typed
 
-    failed = [j for j in SWEEP_JOBS if j["code"]]
-    if not failed:
-        return None
-    common = set.intersection(*(set(j["overrides"]) for j in SWEEP_JOBS))  # name a job by what is its own
-    names = [as_typed(o for o in j["overrides"] if o not in common) or as_typed(j["overrides"]) for j in failed]
-    codes = {j["code"] for j in failed}
-    line = f"{len(failed)} of {len(SWEEP_JOBS)} sweep jobs failed ({'; '.join(names)}); the others ran"
-    return line, codes.pop() if len(codes) == 1 else 1
+    failed = [j for j in SWEEP_JOBS if j["code"] and not j.get("stopped")]
+    stopped = [j for j in SWEEP_JOBS if j.get("stopped")]
+    common = set.intersection(*(set(j["overrides"]) for j in SWEEP_JOBS)) if SWEEP_JOBS else set()
+
+    def names(jobs: list[dict]) -> str:  # a job by what is its own
+        return "; ".join(as_typed(o for o in j["overrides"] if o not in common) or as_typed(j["overrides"]) for j in jobs)
+
+    if failed:
+        codes = {j["code"] for j in failed}
+        also = f"; {len(stopped)} stopped by a signal ({names(stopped)})" if stopped else ""
+        line = f"error: {len(failed)} of {len(SWEEP_JOBS)} sweep jobs failed ({names(failed)}){also}; the others ran"
+        return line, codes.pop() if len(codes) == 1 else 1
+    if stopped:
+        code = max(j["code"] for j in stopped)
+        line = (f"interrupted ({signal.Signals(code - 128).name}): {len(stopped)} of {len(SWEEP_JOBS)} sweep jobs stopped "
+                f"or not started ({names(stopped)}), each recorded where it was; rerun the same command to resume "
+                "(complete runs are skipped)")
+        return line, code
+    if SWEEP.get("stopping"):  # this process alone got the signal, after the last job had started
+        sig = signal.Signals(SWEEP["stopping"]).name
+        return f"interrupted ({sig}) after every sweep job had started; they all ran to the end", 128 + SWEEP["stopping"]
+    return None
 
 
 class Stopped(BaseException):
@@ -152,6 +207,15 @@ class Stopped(BaseException):
 
 
 def _stop(signum, frame) -> None:
+    if SWEEP.get("folder") and not SWEEP.get("stopping"):
+        # A sweep's jobs run in other processes. Raising here would make joblib SIGKILL them mid-record;
+        # instead no new job starts, and the running ones stop at their next record if the signal
+        # reached them too (Ctrl-C, a process group, Slurm), else they finish. A second signal kills.
+        SWEEP["stopping"] = signum
+        mark_stopped(SWEEP["folder"], signum)
+        print(f"copier-run: stopping ({signal.Signals(signum).name}): no new sweep job starts, the running ones "
+              "record where they stop; a second signal kills them", file=sys.stderr, flush=True)
+        return
     raise Stopped(signum)
 
 
@@ -160,6 +224,7 @@ def entry() -> None:
     global STARTED
     STARTED = False
     SWEEP_JOBS.clear()
+    SWEEP.clear()
     previous = {}
     if threading.current_thread() is threading.main_thread():
         for s in (signal.SIGINT, signal.SIGTERM):
@@ -211,7 +276,8 @@ def _entry() -> None:
     main()
     failures = sweep_failures()
     if failures:
-        fail(*failures)
+        print(f"copier-run: {failures[0]}", file=sys.stderr)
+        sys.exit(failures[1])
 
 
 if __name__ == "__main__":
