@@ -41,9 +41,11 @@ class BnbView:
         self.model: "ranknet.RankNet | None" = None
         self.examples = None  # DAgger's aggregated pairs, over passes and rounds
         self.val: tuple[list, list] = ([], [])
+        self.val_insts: list = []
         self.val_examples = None  # the validation set's oracle pairs, collected once
         self.saved_val_examples = None  # those of the loaded model's run (a resumed run collects none again)
         self.selection: list[dict] = []  # per train call: the candidates' validation pair accuracy, which was kept
+        self.store = None  # a pair_store.PairStore: DAgger's solves on disk, so a killed training resumes at the solve
 
     def _builders(self, insts: list):
         return [lambda i=i: self.build(i) for i in insts]
@@ -58,7 +60,9 @@ class BnbView:
         out = nodesel.dagger(self._builders(insts), targets, self.node_budget, passes=self.cfg.passes,
                              beta=self.cfg.beta, examples=self.examples, val_instances=vb or None,
                              val_targets=vt or None, config=self.config, seed=self.seed,
-                             extra_features=self.extra_features, val_examples=self.val_examples)
+                             extra_features=self.extra_features, val_examples=self.val_examples,
+                             store=self.store, names=[i.name for i in insts] if self.store else None,
+                             val_names=[i.name for i in self.val_insts] if self.store else None)
         if out is None:  # every solve ended at the root (tiny instances): nothing to rank, keep the model
             return
         start = [self.model] if self.model is not None and self.cfg.keep_start else []
@@ -69,6 +73,7 @@ class BnbView:
 
     def set_validation(self, pairs: list[tuple[Any, Any]]) -> None:
         self.val = (self._builders([i for i, _ in pairs]), [self.to_target(i, s) for i, s in pairs])
+        self.val_insts = [i for i, _ in pairs]
         # The oracle's pairs depend on the instances, targets, budget and seed only, all fixed by the run's
         # config, so a resumed run (the same config, or it is refused) reuses its saved ones: 30 budgeted
         # solves saved per launch at the MVC scales (about 2.7 CPU-h per launch of a learned run at 400-500).

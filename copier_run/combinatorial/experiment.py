@@ -473,6 +473,17 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
     split = eval_split(env)
     tick = time.perf_counter()
     views = [problem.view(plan, n) for n in names]
+    def clocked() -> None:  # this launch's seconds so far, kept should it be killed in a ranker's training
+        with signals.critical():
+            at.writing = meta_path
+            at.clock()
+            write_json(meta_path, meta)
+
+    for v in views:  # a ranker's DAgger solves, kept so that a killed round resumes at the solve (pair_store)
+        if hasattr(v, "store"):
+            from copier_run.combinatorial.pair_store import PairStore
+
+            v.store = PairStore(plan.stem.with_suffix(".dagger") / v.name, after_put=clocked)
     wants_validation = any(hasattr(v, "set_validation") for v in views)
     at.writing = plan.data
     with shared_data(plan.data):  # the jobs of a sweep share one instance set: one writer at a time
@@ -509,7 +520,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         if hasattr(v, "set_validation") and validation:
             v.set_validation([(inst, r.solution) for inst, r in validation])
     if done < 0 and views:  # round 0: pretraining on the labelled solutions
-        at("in round 0 (pretraining on the labelled instances)", "pretrain again")
+        at("in round 0 (pretraining on the labelled instances)", "pretrain again (a ranker's solves on disk are kept)")
         for v in views:
             v.pretrain([(inst, r.solution) for inst, r in labelled])
         with signals.critical():
@@ -533,7 +544,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
                 at.clock()
                 write_json(meta_path, meta)
         if last and rnd <= env.rounds:  # the round's views learn next, from the solutions on disk
-            at(f"in round {rnd} while the views learn", f"learn round {rnd} again from its solutions")
+            at(f"in round {rnd} while the views learn", f"learn round {rnd} again from its solutions (a ranker's DAgger solves on disk are kept)")
         return r
 
     for rnd in range(1, env.rounds + 1):
@@ -583,6 +594,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         meta.update(status="complete", finished=datetime.now(timezone.utc).isoformat(),
                     wall_time_s=round(sum(a["seconds"] for a in meta["attempts"]), 2))
         write_json(meta_path, meta)
+    shutil.rmtree(plan.stem.with_suffix(".dagger"), ignore_errors=True)  # the run is whole: nothing to resume
     resumed = f" ({len(meta['attempts'])} launches, {meta['wall_time_s']:.1f} s in all)" if len(meta["attempts"]) > 1 else ""
     say(f"done in {wall:.1f} s{resumed}; results in {csv_path}")
     return "done"

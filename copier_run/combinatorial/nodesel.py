@@ -451,13 +451,39 @@ class DaggerResult:
     models: list = field(default_factory=list)
 
 
-def collect_oracle_pairs(builders, targets, node_budget, seed=0, extra_features=None, pass_id=0) -> PairExamples:
-    """Oracle-mode pairs of every instance (used for validation instances)."""
+def _pairs(store, names, i: int, pass_id: int, solve: Callable[[], tuple[PairExamples, float | None]],
+           **inputs) -> tuple[PairExamples, float | None]:
+    """``solve()``'s pairs and objective, read from ``store`` (a ``pair_store.PairStore``) when the same
+    solve was made before and written there when it is made now; no store, no names: just solved."""
+    if store is None or names is None:
+        return solve()
+    path = store.path(names[i], pass_id=pass_id, index=i, **inputs)
+    got = store.get(path, pass_id, i)
+    if got is None:
+        got = solve()
+        store.put(path, *got)
+    return got
+
+
+def _features_id(extra_features) -> str | None:
+    # a function or a callable object (the QCQP view's), named by its module and qualified name
+    f = extra_features if extra_features is None or hasattr(extra_features, "__qualname__") else type(extra_features)
+    return None if f is None else f"{f.__module__}.{f.__qualname__}"
+
+
+def collect_oracle_pairs(builders, targets, node_budget, seed=0, extra_features=None, pass_id=0,
+                         store=None, names=None) -> PairExamples:
+    """Oracle-mode pairs of every instance (used for validation instances); ``store`` and ``names``
+    (the instances' names) keep each solve's pairs, as in :func:`dagger`."""
     parts = []
     for i, (build, target) in enumerate(zip(builders, targets)):
-        sel = RankedNodesel("oracle", target=target, seed=seed, extra_features=extra_features)
-        solve_with_selector(build(), sel, node_budget, seed)
-        parts.append(sel.examples(pass_id, i))
+        def solve(build=build, target=target):
+            sel = RankedNodesel("oracle", target=target, seed=seed, extra_features=extra_features)
+            res = solve_with_selector(build(), sel, node_budget, seed)
+            return sel.examples(pass_id, i), res.objective
+
+        parts.append(_pairs(store, names, i, pass_id, solve, mode="validation oracle", target=target, seed=seed,
+                            node_budget=node_budget, features=_features_id(extra_features))[0])
     return PairExamples.concat(parts)
 
 
@@ -474,6 +500,9 @@ def dagger(
     seed: int = 0,
     extra_features: Callable[[object], Sequence[float]] | None = None,
     val_examples: PairExamples | None = None,
+    store=None,
+    names: Sequence[str] | None = None,
+    val_names: Sequence[str] | None = None,
 ) -> DaggerResult | None:
     """DAgger for node selection (None when no pass collected a training pair: every solve
     ended at the root, as on tiny instances, so there is nothing to rank).
@@ -487,6 +516,8 @@ def dagger(
     Deterministic from `seed` (SCIP seed shift, mixing draws, and config.seed unless given).
     `val_examples`: the validation pairs of an earlier call (the oracle's pairs do not change, so a
     caller that trains every round collects them once instead of re-solving the validation set).
+    `store` (a ``pair_store.PairStore``) with `names` and `val_names` (the instances' names) keeps
+    every solve's pairs, so a call killed part-way and made again solves only what it had not.
     """
     if len(instances) != len(targets):
         raise ValueError(f"{len(instances)} instances but {len(targets)} targets")
@@ -499,7 +530,7 @@ def dagger(
     if val is None and val_instances:
         if val_targets is None or len(val_targets) != len(val_instances):
             raise ValueError("val_instances need one target each")
-        val = collect_oracle_pairs(val_instances, val_targets, node_budget, seed, extra_features)
+        val = collect_oracle_pairs(val_instances, val_targets, node_budget, seed, extra_features, store=store, names=val_names)
     first_pass = int(examples.pass_id.max()) + 1 if examples is not None and len(examples) else 0
     parts = [examples] if examples is not None else []
     ranknet, stats, models = None, [], []
@@ -508,17 +539,20 @@ def dagger(
         mode = "oracle" if p == 0 else "mixed"
         new_parts, objectives = [], []
         for i, (build, target) in enumerate(zip(instances, targets)):
-            sel = RankedNodesel(
-                mode,
-                ranknet=ranknet if mode == "mixed" else None,
-                target=target,
-                beta=beta,
-                seed=seed * 100_003 + pid * 1009 + i,
-                extra_features=extra_features,
-            )
-            res = solve_with_selector(build(), sel, node_budget, seed)
-            new_parts.append(sel.examples(pid, i))
-            objectives.append(res.objective)
+            sel_seed = seed * 100_003 + pid * 1009 + i
+
+            def solve(build=build, target=target, sel_seed=sel_seed):
+                sel = RankedNodesel(mode, ranknet=ranknet if mode == "mixed" else None, target=target, beta=beta,
+                                    seed=sel_seed, extra_features=extra_features)
+                res = solve_with_selector(build(), sel, node_budget, seed)
+                return sel.examples(pid, i), res.objective
+
+            ex, objective = _pairs(store, names, i, pid, solve, mode=mode, target=target, beta=beta,
+                                   selector_seed=sel_seed, seed=seed, node_budget=node_budget,
+                                   features=_features_id(extra_features),
+                                   model=ranknet.digest() if mode == "mixed" else None)
+            new_parts.append(ex)
+            objectives.append(objective)
         parts.extend(new_parts)
         all_ex = PairExamples.concat(parts)
         if len(all_ex) == 0:  # only possible in the first pass: the pairs only grow

@@ -12,6 +12,7 @@ Depth and width are parameters: the authors' code used 3 hidden layers of 64
 from __future__ import annotations
 
 import copy
+import hashlib
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -93,6 +94,14 @@ class RankNet:
             if i < len(self._layers) - 1:
                 np.maximum(h, 0.0, out=h)
         return h[:, 0]
+
+    def digest(self) -> str:
+        """A hash of everything `score` uses (standardisation and weights): two rankers with the same
+        digest score every row alike, so a DAgger solve guided by one stands for the other's."""
+        h = hashlib.sha256()
+        for a in [self.mean, self.std] + [x for layer in self._layers for x in layer]:
+            h.update(np.ascontiguousarray(a, dtype=np.float32).tobytes())
+        return h.hexdigest()
 
     def pair_accuracy(self, good: np.ndarray, other: np.ndarray) -> float:
         """Share of pairs whose good row scores strictly higher."""

@@ -1,0 +1,70 @@
+"""DAgger's solves on disk, so that a ranker's training killed part-way resumes at the solve.
+
+A ranking view's DAgger call is one budgeted SCIP solve per instance and pass, plus one oracle solve
+per validation instance the first time: 60 solves in round 0 at the MVC scales, which at 300-400
+vertices is about an hour and a half of one core and at 400-500 over five hours, longer than a
+session. A run's checkpoint is otherwise the round (its solutions and models), so each solve's
+training pairs and objective are written here, keyed by everything the solve depends on: the
+instance's name and target, the selector's mode, seed and beta, the node budget, SCIP's seed, the
+features and, in DAgger's mixed passes, the scoring model's weights (:meth:`RankNet.digest`). A
+resumed call reads the solves it had made, so it retrains the same rankers from the same pairs and
+its later passes find their keys too; a solve whose inputs differ (another target, budget, or a
+ranker trained on other pairs) has another key and is made afresh. The store is shared by the
+methods of a scale and seed (copier, single and retrospective make the same round-0 solves), which
+the key makes safe. Compressed, a solve is a few KB (1540 pairs of a 327-vertex graph at 300 nodes:
+4.2 KB), so a store is small enough to commit with a run in progress.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import zipfile
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from copier_run.combinatorial.nodesel import PairExamples
+
+
+class PairStore:
+    def __init__(self, folder: Path, after_put: Callable[[], None] | None = None):
+        self.folder = Path(folder)
+        self.after_put = after_put  # e.g. the run's metadata clocked: a launch killed next keeps these seconds
+
+    def path(self, name: str, **inputs) -> Path:
+        """Where the solve of instance ``name`` with these inputs keeps its pairs (a target dict is
+        keyed by its sorted items; every other input by its JSON text)."""
+        text = json.dumps({k: sorted(v.items()) if isinstance(v, dict) else v for k, v in inputs.items()},
+                          sort_keys=True, default=repr)
+        return self.folder / f"{name}.{hashlib.sha256(text.encode()).hexdigest()[:20]}.npz"
+
+    def get(self, path: Path, pass_id: int, instance: int) -> tuple[PairExamples, float | None] | None:
+        """The stored pairs and objective, or None when this solve was not made (or its file is
+        unreadable: a write cut short never reaches this name, but a damaged disk could)."""
+        try:
+            with np.load(path) as z:
+                good, other, objective = z["good"], z["other"], float(z["objective"])
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+            return None
+        n = len(good)
+        ex = PairExamples(good, other, np.full(n, pass_id, dtype=np.int64), np.full(n, instance, dtype=np.int64))
+        return ex, None if math.isnan(objective) else objective
+
+    def put(self, path: Path, ex: PairExamples, objective: float | None) -> None:
+        # written beside and renamed: a kill mid-write leaves a stray temporary file, never a bad entry
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, good=ex.good, other=ex.other,
+                                    objective=np.float64("nan" if objective is None else objective))
+            os.replace(tmp, path)
+        except OSError as exc:  # a write's error names no file: the run's one line (a full disk) names this one
+            exc.filename = exc.filename or str(path)
+            raise
+        if self.after_put is not None:
+            self.after_put()
