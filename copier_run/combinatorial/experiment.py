@@ -473,6 +473,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
     split = eval_split(env)
     tick = time.perf_counter()
     views = [problem.view(plan, n) for n in names]
+
     def clocked() -> None:  # this launch's seconds so far, kept should it be killed in a ranker's training
         with signals.critical():
             at.writing = meta_path
