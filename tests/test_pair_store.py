@@ -107,7 +107,7 @@ def test_a_damaged_entry_is_solved_again_to_the_same_pairs(split, counted, tmp_p
     entry.write_bytes(entry.read_bytes()[:40])
     counted.n = 0
     again = call(split, store)
-    assert counted.n >= 1
+    assert counted.n == 1  # that solve alone: its pairs come out the same, so the ranker after it has the same digest
     same(first, again)
 
 

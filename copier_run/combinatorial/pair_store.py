@@ -9,18 +9,18 @@ instance's name and target, the selector's mode, seed and beta, the node budget,
 features and, in DAgger's mixed passes, the scoring model's weights (:meth:`RankNet.digest`). A
 resumed call reads the solves it had made, so it retrains the same rankers from the same pairs and
 its later passes find their keys too; a solve whose inputs differ (another target, budget, or a
-ranker trained on other pairs) has another key and is made afresh. The store is shared by the
-methods of a scale and seed (copier, single and retrospective make the same round-0 solves), which
-the key makes safe. Compressed, a solve is a few KB (1540 pairs of a 327-vertex graph at 300 nodes:
+ranker trained on other pairs) has another key and is made afresh. Each run has its own store
+(``seed_<n>.dagger/<view>/`` beside its records): a sibling's round 0 is shared by ``reuse.py``,
+not here. Compressed, a solve is a few KB (1540 pairs of a 327-vertex graph at 300 nodes:
 4.2 KB), so a store is small enough to commit with a run in progress.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import math
-import os
 import zipfile
 from pathlib import Path
 from typing import Callable
@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from copier_run.combinatorial.nodesel import PairExamples
+from copier_run.records import _atomic_write
 
 
 class PairStore:
@@ -55,14 +56,10 @@ class PairStore:
         return ex, None if math.isnan(objective) else objective
 
     def put(self, path: Path, ex: PairExamples, objective: float | None) -> None:
-        # written beside and renamed: a kill mid-write leaves a stray temporary file, never a bad entry
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            with open(tmp, "wb") as f:
-                np.savez_compressed(f, good=ex.good, other=ex.other,
-                                    objective=np.float64("nan" if objective is None else objective))
-            os.replace(tmp, path)
+        buf = io.BytesIO()
+        np.savez_compressed(buf, good=ex.good, other=ex.other, objective=np.float64("nan" if objective is None else objective))
+        try:  # written beside and renamed: a kill mid-write leaves a stray temporary file, never a bad entry
+            _atomic_write(path, buf.getvalue())
         except OSError as exc:  # a write's error names no file: the run's one line (a full disk) names this one
             exc.filename = exc.filename or str(path)
             raise
