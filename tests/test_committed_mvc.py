@@ -37,10 +37,16 @@ WHOLE = [s for s in SCALES if all(_complete(s, m) for m in METHODS)]
 BASELINES = [(s, m) for s in SCALES for m in ("approx", "greedy", "greedy_pruned", "scip", "oracle") if _complete(s, m)]
 
 
-#: (scale, training seed) whose copier round-0 models are committed (each seed's round 1 is re-run from them)
+def _has_round_1(scale: str, seed: int) -> bool:
+    csv = RESULTS / "mvc" / scale / "copier" / f"seed_{seed}.csv"
+    return csv.exists() and bool((pd.read_csv(csv)["round"] == 1).any())
+
+
+#: (scale, training seed) whose copier round-0 models are committed, with round 1's rows: each seed's round 1
+#: is re-run from them, a run in progress's too (its CSV holds the rounds it finished)
 MODEL_SEEDS = sorted((p.parents[3].name, int(p.parents[1].name.removeprefix("seed_").removesuffix(".models")))
                      for p in (RESULTS / "mvc").glob("*/copier/seed_*.models/round_0/COMPLETE")
-                     if _complete(p.parents[3].name, "copier", int(p.parents[1].name.removeprefix("seed_").removesuffix(".models"))))
+                     if _has_round_1(p.parents[3].name, int(p.parents[1].name.removeprefix("seed_").removesuffix(".models"))))
 
 
 def _plan(method: str, seed: int = 0, scale: str = "100-200", complete: bool = True):
@@ -149,11 +155,13 @@ def test_committed_copier_round_1_starts_as_the_round_0_models_solve(scale, seed
     from copier_run.combinatorial.experiment import models_dir
     from copier_run.combinatorial.mvc_run import MVC
 
-    plan, rows = _plan("copier", seed, scale)
+    plan, _ = _plan("copier", seed, scale, complete=False)
+    rows = pd.read_csv(plan.stem.with_suffix(".csv"))
     views = [MVC.view(plan, name) for name in ("graph", "ilp")]
     for v in views:
         v.load(models_dir(plan, 0) / f"{v.name}.pt")
-    batch = instlib.unlabelled_batches(MVC.instances(plan)["unlabelled"], plan.cfg.env.rounds)[0][:2]
+    n = {"300-400": 1, "400-500": 1}.get(scale, 2)  # a ranker's solve there is minutes long (2 graphs below)
+    batch = instlib.unlabelled_batches(MVC.instances(plan)["unlabelled"], plan.cfg.env.rounds)[0][:n]
     first = rows[(rows["round"] == 1)].set_index(["graph", "method"])
     for g in batch:
         for v in views:
