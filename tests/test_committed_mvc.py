@@ -44,9 +44,9 @@ def _has_round_1(scale: str, seed: int) -> bool:
 
 #: (scale, training seed) whose copier round-0 models are committed, with round 1's rows: each seed's round 1
 #: is re-run from them, a run in progress's too (its CSV holds the rounds it finished)
-MODEL_SEEDS = sorted((p.parents[3].name, int(p.parents[1].name.removeprefix("seed_").removesuffix(".models")))
-                     for p in (RESULTS / "mvc").glob("*/copier/seed_*.models/round_0/COMPLETE")
-                     if _has_round_1(p.parents[3].name, int(p.parents[1].name.removeprefix("seed_").removesuffix(".models"))))
+MODEL_SEEDS = sorted((scale, seed) for p in (RESULTS / "mvc").glob("*/copier/seed_*.models/round_0/COMPLETE")
+                     for scale, seed in [(p.parents[3].name, int(p.parents[1].stem.removeprefix("seed_")))]
+                     if _has_round_1(scale, seed))
 
 
 def _plan(method: str, seed: int = 0, scale: str = "100-200", complete: bool = True):
