@@ -131,7 +131,8 @@ def test_an_mvc_run_killed_outright_in_round_0s_dagger_resumes_at_the_solve_to_t
     experiment.run(whole)
     n_whole = counted.n
     assert table(whole.stem) == table(ref)
-    assert not whole.stem.with_suffix(".dagger").exists()  # a whole run keeps no store
+    kept = sorted(p.name for p in whole.stem.with_suffix(".dagger").glob("ilp/*.npz"))
+    assert kept  # a whole run keeps its store, for the runs beside it (reuse.borrow_solves)
 
     cut = plan("cut")
     counted.n, counted.cut_at = 0, 3
@@ -146,4 +147,4 @@ def test_an_mvc_run_killed_outright_in_round_0s_dagger_resumes_at_the_solve_to_t
     assert counted.n == n_whole - 2
     assert status(cut.stem)["status"] == "complete"
     assert table(cut.stem) == table(ref)
-    assert not store.parent.exists()
+    assert sorted(p.name for p in store.glob("*.npz")) == kept  # the same solves, two of them from the cut launch

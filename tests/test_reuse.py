@@ -102,6 +102,31 @@ def test_a_sibling_with_another_config_or_no_round_0_is_not_adopted(reuse_runs):
             (round_0 / "gone").rename(round_0 / gone)
 
 
+def test_a_run_whose_sibling_lost_its_pairs_reads_the_siblings_dagger_solves_and_makes_the_same_records(
+        reuse_runs, shared_runs, tmp_path):
+    """After a clone the pairs files are gone (not committed): no sibling is adopted, but its kept round-0
+    DAgger solves are copied into this run's store and read there, not solved again (a solve made here
+    would be written afresh, with this launch's time), and the records are those of the run alone."""
+    shared, args, folder, _ = FAMILIES["path"]
+    r = shared_runs.get(shared)
+    shutil.copytree(r.res, tmp_path / "res")
+    copier = tmp_path / "res" / folder / "copier" / "seed_0"
+    for p in copier.with_suffix(".models").glob("round_0/*.pairs.pt"):
+        p.unlink()
+    theirs = {p.relative_to(copier.with_suffix(".dagger")): p.stat().st_mtime_ns
+              for p in copier.with_suffix(".dagger").glob("*/*.npz")
+              if p.name.startswith(("labelled_", "val_"))}
+    assert theirs  # the complete copier run kept its store, round 0's solves in it
+    ok(run_cli(tmp_path, *args, f"env.data_dir={r.cwd / 'data'}", "method=single", res=tmp_path / "res"))
+    single = tmp_path / "res" / folder / "single" / "seed_0"
+    assert "round_0_from" not in json.loads(single.with_suffix(".json").read_text())
+    for rel, mtime in theirs.items():
+        mine = single.with_suffix(".dagger") / rel
+        assert mine.read_bytes() == (copier.with_suffix(".dagger") / rel).read_bytes(), rel
+        assert mine.stat().st_mtime_ns == mtime, rel  # borrowed and read, never made again here
+    assert _rows(single) == _rows(_stem(reuse_runs, "path", "alone-single", "single"))
+
+
 @pytest.fixture(scope="module")
 def three_validation_maps(tmp_path_factory):
     """A tiny path single run with three validation maps. Whether the oracle's search of a map branches,

@@ -502,8 +502,12 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         say(f"the models after round {saved} lack DAgger's pairs (they are not committed): "
             f"learning again from round {done + 1}, the solutions on disk reused")
     if done < 0 and views:  # a sibling run's round 0 and round-1 solves, when it made the same ones
-        from copier_run.combinatorial.reuse import adopt_round_0
+        from copier_run.combinatorial.reuse import adopt_round_0, borrow_solves
 
+        round_0_names = [inst.name for inst in sets["labelled"] + sets["validation"]]
+        borrowed = borrow_solves(plan, views, round_0_names)
+        if borrowed:
+            say(f"{borrowed} of round 0's DAgger solves taken from the runs beside this one (the same config but method)")
         with signals.critical():
             at.writing = models_dir(plan, 0)
             other = adopt_round_0(plan, views, batches[0] if batches else [], meta)
@@ -595,7 +599,6 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
         meta.update(status="complete", finished=datetime.now(timezone.utc).isoformat(),
                     wall_time_s=round(sum(a["seconds"] for a in meta["attempts"]), 2))
         write_json(meta_path, meta)
-    shutil.rmtree(plan.stem.with_suffix(".dagger"), ignore_errors=True)  # the run is whole: nothing to resume
     resumed = f" ({len(meta['attempts'])} launches, {meta['wall_time_s']:.1f} s in all)" if len(meta["attempts"]) > 1 else ""
     say(f"done in {wall:.1f} s{resumed}; results in {csv_path}")
     return "done"

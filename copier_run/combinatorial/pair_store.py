@@ -11,8 +11,9 @@ resumed call reads the solves it had made, so it retrains the same rankers from 
 its later passes find their keys too; a solve whose inputs differ (another target, budget, or a
 ranker trained on other pairs) has another key and is made afresh. Each run has its own store
 (``seed_<n>.dagger/<view>/`` beside its records): a sibling's round 0 is shared by ``reuse.py``,
-not here. Compressed, a solve is a few KB (1540 pairs of a 327-vertex graph at 300 nodes:
-4.2 KB), so a store is small enough to commit with a run in progress.
+which also copies the sibling's round-0 entries into this store. Compressed, a solve is a few KB
+(1540 pairs of a 327-vertex graph at 300 nodes: 4.2 KB), so a store is small enough to commit, with
+a run in progress and with a complete one (it stays, for the runs beside it).
 """
 
 from __future__ import annotations

@@ -32,25 +32,58 @@ def _without_method(d: dict) -> dict:
     return {k: v for k, v in d.items() if k != "method"}
 
 
-def sibling(plan: CombPlan, views: list) -> Path | None:
-    """The stem of a run beside this one (same folder, seed and config but ``method``) whose round-0
-    models are complete and hold every file of this run's ``views``; None if there is none."""
+def _siblings(plan: CombPlan, views: list):
+    """The stems of the learned runs beside this one (same folder and seed) that train every one of
+    ``views`` and whose recorded config equals this run's in every key but ``method``."""
     method = plan.cfg.method.value
     ours = {v.name for v in views}
     if not ours:
-        return None
+        return
     mine = _without_method(comparable(plan, OmegaConf.to_container(plan.cfg, resolve=True, enum_to_str=True)))
     for other, (names, teach) in plan.problem.methods.items():
         if other == method or teach == "labels" or not ours <= set(names):
             continue
         stem = plan.stem.parent.parent / other / plan.stem.name
-        src = stem.with_suffix(".models") / "round_0"
-        if not (src / MARKER).exists() or not stem.with_suffix(".yaml").exists():
-            continue
-        if all(f.exists() for v in views for f in view_files(v, src)) and not diff_configs(
+        if stem.with_suffix(".yaml").exists() and not diff_configs(
                 _without_method(comparable(plan, saved_config(stem.with_suffix(".yaml")))), mine):
+            yield stem
+
+
+def sibling(plan: CombPlan, views: list) -> Path | None:
+    """The stem of a run beside this one (same folder, seed and config but ``method``) whose round-0
+    models are complete and hold every file of this run's ``views``; None if there is none."""
+    for stem in _siblings(plan, views):
+        src = stem.with_suffix(".models") / "round_0"
+        if (src / MARKER).exists() and all(f.exists() for v in views for f in view_files(v, src)):
             return stem
     return None
+
+
+def borrow_solves(plan: CombPlan, views: list, names: list[str]) -> int:
+    """Copy into this run's DAgger store (``pair_store``) the siblings' kept solves of the instances
+    ``names`` (round 0's: the labelled and validation ones) that it lacks; returns how many.
+
+    DAgger's pairs are not committed, so after a fresh clone a round 0 (adopted or made) has to be
+    learned again from its solves: with a sibling's, that is minutes, not round 0's hour and more of
+    SCIP at 300-400. An entry's name is the hash of everything its solve depends on, so a borrowed
+    entry is read only where this run would have made the very same solve. Copied with its times
+    (``copy2``), so a borrowed entry is told from one made here."""
+    copied = 0
+    for stem in _siblings(plan, views):
+        for v in views:
+            if getattr(v, "store", None) is None:
+                continue
+            src = stem.with_suffix(".dagger") / v.name
+            for name in names:
+                for f in src.glob(f"{name}.*.npz"):
+                    dst = v.store.folder / f.name
+                    if not dst.exists():
+                        dst.parent.mkdir(parents=True, exist_ok=True)
+                        part = dst.with_name(dst.name + ".tmp")  # whole or absent, as the store's own writes
+                        shutil.copy2(f, part)
+                        os.replace(part, dst)
+                        copied += 1
+    return copied
 
 
 def adopt_round_0(plan: CombPlan, views: list, batch: list, meta: dict) -> str | None:
