@@ -11,7 +11,9 @@ sibling's round 0 complete copies those files instead of making them again, and 
 metadata (``round_0_from``). A sibling counts only when its recorded config equals this run's in
 every key but ``method`` (as a rerun compares: :func:`experiment.comparable`) and holds every file of
 the views this run trains (a ranker's DAgger pairs too); the copy is a checkpoint like any other (the
-run then resumes after round 0).
+run then resumes after round 0). Before that, a run copies its siblings' kept DAgger solves of
+round 0 into its own store (:func:`borrow_solves`): the pairs files are not committed, so after a
+clone a round 0, adopted or not, is learned again from those solves rather than from SCIP.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from omegaconf import OmegaConf
 from copier_run.combinatorial.experiment import (MARKER, CombPlan, _read_meta, comparable, models_dir, solution_path,
                                                   view_files)
 from copier_run.config import saved_config
-from copier_run.records import diff_configs
+from copier_run.records import _atomic_write, diff_configs
 
 
 def _without_method(d: dict) -> dict:
@@ -67,7 +69,7 @@ def borrow_solves(plan: CombPlan, views: list, names: list[str]) -> int:
     learned again from its solves: with a sibling's, that is minutes, not round 0's hour and more of
     SCIP at 300-400. An entry's name is the hash of everything its solve depends on, so a borrowed
     entry is read only where this run would have made the very same solve. Copied with its times
-    (``copy2``), so a borrowed entry is told from one made here."""
+    (``copystat``), so a borrowed entry is told from one made here."""
     copied = 0
     for stem in _siblings(plan, views):
         for v in views:
@@ -78,10 +80,8 @@ def borrow_solves(plan: CombPlan, views: list, names: list[str]) -> int:
                 for f in src.glob(f"{name}.*.npz"):
                     dst = v.store.folder / f.name
                     if not dst.exists():
-                        dst.parent.mkdir(parents=True, exist_ok=True)
-                        part = dst.with_name(dst.name + ".tmp")  # whole or absent, as the store's own writes
-                        shutil.copy2(f, part)
-                        os.replace(part, dst)
+                        _atomic_write(dst, f.read_bytes())  # whole or absent, as the store's own writes
+                        shutil.copystat(f, dst)
                         copied += 1
     return copied
 
