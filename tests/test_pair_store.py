@@ -148,3 +148,10 @@ def test_an_mvc_run_killed_outright_in_round_0s_dagger_resumes_at_the_solve_to_t
     assert status(cut.stem)["status"] == "complete"
     assert table(cut.stem) == table(ref)
     assert sorted(p.name for p in store.glob("*.npz")) == kept  # the same solves, two of them from the cut launch
+
+    again = plan("whole")
+    again.cfg.overwrite = True
+    counted.n = 0
+    experiment.run(again)
+    assert counted.n == n_whole  # overwrite=true replaces the run: its kept store too, every solve made again
+    assert table(again.stem) == table(ref)

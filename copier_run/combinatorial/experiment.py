@@ -281,7 +281,7 @@ def run(plan: CombPlan, multirun: bool = False) -> str:
         if cfg.overwrite:
             for s in (".csv", ".yaml", ".json"):
                 stem.with_suffix(s).unlink(missing_ok=True)
-            for s in (".solutions", ".models"):
+            for s in (".solutions", ".models", ".dagger"):  # the DAgger store too: a complete run keeps it
                 shutil.rmtree(stem.with_suffix(s), ignore_errors=True)
         return train(plan, csv_path, cfg_path, meta_path, resolved)
 
