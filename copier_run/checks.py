@@ -11,7 +11,7 @@ from copier_run.errors import ConfigError
 
 
 #: the sane range of the integer keys every family has: beyond it a value is a typo, or overflows
-SHARED_INT_RANGES = {"seed": (0, 2**31 - 1), "torch_threads": (1, 1024)}
+SHARED_INT_RANGES = {"seed": (0, 2**31 - 1), "torch_threads": (1, 1024), "solve_jobs": (1, 256)}
 
 
 def check_range(key: str, value, lo, hi) -> None:

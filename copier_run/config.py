@@ -304,6 +304,9 @@ class RunConfig:
     eval_every: int = 10  # iterations between evaluations (the last iteration is always evaluated)
     checkpoint_every: int = 10  # iterations
     torch_threads: int = 1
+    #: combinatorial families: a DAgger pass's budgeted SCIP solves made at once, one process each (its
+    #: rankers and results do not depend on it; 1: in the run's own process)
+    solve_jobs: int = 1
     results_dir: str = "results/runs"
     overwrite: bool = False
     quiet: bool = False
@@ -311,7 +314,7 @@ class RunConfig:
 
 
 #: keys that change how a run is reported or stored, not what it computes
-RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_threads", "logger")
+RUNTIME_KEYS = ("overwrite", "quiet", "results_dir", "checkpoint_every", "torch_threads", "solve_jobs", "logger")
 
 
 def _schema_fields(schema: type) -> dict[str, Any]:

@@ -48,11 +48,12 @@ def counted(monkeypatch):
     return c
 
 
-def call(split, store, config=None, budget=BUDGET):
+def call(split, store, config=None, budget=BUDGET, jobs=1):
     train, targets, val, val_targets = split
     return nodesel.dagger(train, targets, budget, passes=PASSES, beta=0.3, val_instances=val, val_targets=val_targets,
                           config=config or RankNetConfig(max_epochs=20, patience=5, seed=0), seed=0, store=store,
-                          names=[f"train_{i}" for i in range(len(train))], val_names=[f"val_{i}" for i in range(len(val))])
+                          names=[f"train_{i}" for i in range(len(train))], val_names=[f"val_{i}" for i in range(len(val))],
+                          jobs=jobs)
 
 
 def same(a, b):
@@ -85,6 +86,26 @@ def test_a_cut_call_made_again_solves_only_the_rest_and_learns_what_an_uncut_cal
     counted.n = 0
     same(uncut, call(split, store))
     assert counted.n == 0  # every solve on disk, pass 1's under the same ranker's digest
+
+
+def test_a_call_whose_solves_are_made_in_two_processes_learns_what_one_process_does(split, counted, tmp_path):
+    one = call(split, None)
+    assert counted.n == SOLVES
+    hooks = []
+    store = PairStore(tmp_path / "ilp", after_put=lambda: hooks.append(1))
+    counted.n = 0
+    try:
+        two = call(split, store, jobs=2)
+    finally:  # no worker processes or their threads left in this process: later tests fork it (forkrun)
+        from joblib.externals.loky import get_reusable_executor
+
+        get_reusable_executor().shutdown(wait=True)
+    # every batch (the 2 validation solves, then each pass's 3) was made in the worker processes, where
+    # this process's counter is not: here each was read back from the store
+    assert counted.n == 0
+    assert len(list(store.folder.glob("*.npz"))) == SOLVES
+    assert len(hooks) == 1 + PASSES  # the run's clock once per batch, from this process
+    same(one, two)
 
 
 def test_a_solve_whose_inputs_changed_is_made_again(split, counted, tmp_path):

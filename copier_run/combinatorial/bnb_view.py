@@ -21,6 +21,7 @@ Without validation pairs (``env.sizes.validation=0``) the last pass's model is k
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable
 
@@ -46,9 +47,12 @@ class BnbView:
         self.saved_val_examples = None  # those of the loaded model's run (a resumed run collects none again)
         self.selection: list[dict] = []  # per train call: the candidates' validation pair accuracy, which was kept
         self.store = None  # a pair_store.PairStore: DAgger's solves on disk, so a killed training resumes at the solve
+        self.jobs = 1  # DAgger's solves of a pass made at once, in processes (the run's solve_jobs; needs the store)
 
     def _builders(self, insts: list):
-        return [lambda i=i: self.build(i) for i in insts]
+        # partials, not lambdas over the view: a solve made in another process (``jobs``) pickles its
+        # builder, which then holds the build function and the instance only
+        return [partial(self.build, i) for i in insts]
 
     def train(self, pairs: list[tuple[Any, Any]]) -> None:
         """DAgger on these (instance, demonstration solution) pairs, aggregating onto earlier examples."""
@@ -62,7 +66,7 @@ class BnbView:
                              val_targets=vt or None, config=self.config, seed=self.seed,
                              extra_features=self.extra_features, val_examples=self.val_examples,
                              store=self.store, names=[i.name for i in insts] if self.store else None,
-                             val_names=[i.name for i in self.val_insts] if self.store else None)
+                             val_names=[i.name for i in self.val_insts] if self.store else None, jobs=self.jobs)
         if out is None:  # every solve ended at the root (tiny instances): nothing to rank, keep the model
             return
         start = [self.model] if self.model is not None and self.cfg.keep_start else []

@@ -485,6 +485,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
             from copier_run.combinatorial.pair_store import PairStore
 
             v.store = PairStore(plan.stem.with_suffix(".dagger") / v.name, after_put=clocked)
+            v.jobs = cfg.solve_jobs
     wants_validation = any(hasattr(v, "set_validation") for v in views)
     at.writing = plan.data
     with shared_data(plan.data):  # the jobs of a sweep share one instance set: one writer at a time

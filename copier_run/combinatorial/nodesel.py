@@ -465,6 +465,34 @@ def _pairs(store, names, i: int, pass_id: int, solve: Callable[[], tuple[PairExa
     return got
 
 
+def _solve_into(store, path, solve) -> None:
+    store.put(path, *solve())
+
+
+def _prefill(store, names, jobs: int, tasks) -> None:
+    """Make the solves of ``tasks`` ((index, pass id, solve, inputs) as :func:`_pairs` takes them) that
+    ``store`` lacks, ``jobs`` processes at once (one single-threaded SCIP each), so that the caller's
+    loop over them then reads each from the store. A solve depends on its inputs only, never on the
+    others of its pass, so the pairs, the rankers trained on them and every later key are those of
+    one process (``tests/test_pair_store.py``). Each process writes its own entries (whole or absent,
+    as every store write); the store's hook (the run's metadata clock) runs here once, not in them."""
+    if store is None or names is None or jobs <= 1:
+        return
+    todo = []
+    for i, pass_id, solve, inputs in tasks:
+        path = store.path(names[i], pass_id=pass_id, index=i, **inputs)
+        if store.get(path, pass_id, i) is None:
+            todo.append((path, solve))
+    if len(todo) < 2:  # one solve is made by the caller's loop, in this process
+        return
+    from joblib import Parallel, delayed
+
+    bare = type(store)(store.folder)  # no hook: the processes never write the run's metadata
+    Parallel(n_jobs=min(jobs, len(todo)))(delayed(_solve_into)(bare, path, solve) for path, solve in todo)
+    if store.after_put is not None:
+        store.after_put()
+
+
 def _features_id(extra_features) -> str | None:
     # a function or a callable object (the QCQP view's), named by its module and qualified name
     f = extra_features if extra_features is None or hasattr(extra_features, "__qualname__") else type(extra_features)
@@ -472,19 +500,20 @@ def _features_id(extra_features) -> str | None:
 
 
 def collect_oracle_pairs(builders, targets, node_budget, seed=0, extra_features=None, pass_id=0,
-                         store=None, names=None) -> PairExamples:
+                         store=None, names=None, jobs: int = 1) -> PairExamples:
     """Oracle-mode pairs of every instance (used for validation instances); ``store`` and ``names``
-    (the instances' names) keep each solve's pairs, as in :func:`dagger`."""
-    parts = []
+    (the instances' names) keep each solve's pairs, and ``jobs`` makes them at once, as in :func:`dagger`."""
+    tasks = []
     for i, (build, target) in enumerate(zip(builders, targets)):
-        def solve(build=build, target=target):
+        def solve(build=build, target=target, i=i):
             sel = RankedNodesel("oracle", target=target, seed=seed, extra_features=extra_features)
             res = solve_with_selector(build(), sel, node_budget, seed)
             return sel.examples(pass_id, i), res.objective
 
-        parts.append(_pairs(store, names, i, pass_id, solve, mode="validation oracle", target=target, seed=seed,
-                            node_budget=node_budget, features=_features_id(extra_features))[0])
-    return PairExamples.concat(parts)
+        tasks.append((i, pass_id, solve, dict(mode="validation oracle", target=target, seed=seed,
+                                              node_budget=node_budget, features=_features_id(extra_features))))
+    _prefill(store, names, jobs, tasks)
+    return PairExamples.concat([_pairs(store, names, i, pid, solve, **inputs)[0] for i, pid, solve, inputs in tasks])
 
 
 def dagger(
@@ -503,6 +532,7 @@ def dagger(
     store=None,
     names: Sequence[str] | None = None,
     val_names: Sequence[str] | None = None,
+    jobs: int = 1,
 ) -> DaggerResult | None:
     """DAgger for node selection (None when no pass collected a training pair: every solve
     ended at the root, as on tiny instances, so there is nothing to rank).
@@ -517,7 +547,8 @@ def dagger(
     `val_examples`: the validation pairs of an earlier call (the oracle's pairs do not change, so a
     caller that trains every round collects them once instead of re-solving the validation set).
     `store` (a ``pair_store.PairStore``) with `names` and `val_names` (the instances' names) keeps
-    every solve's pairs, so a call killed part-way and made again solves only what it had not.
+    every solve's pairs, so a call killed part-way and made again solves only what it had not; with a
+    store, ``jobs`` > 1 makes a pass's solves (they are independent) that many at once (:func:`_prefill`).
     """
     if len(instances) != len(targets):
         raise ValueError(f"{len(instances)} instances but {len(targets)} targets")
@@ -530,27 +561,31 @@ def dagger(
     if val is None and val_instances:
         if val_targets is None or len(val_targets) != len(val_instances):
             raise ValueError("val_instances need one target each")
-        val = collect_oracle_pairs(val_instances, val_targets, node_budget, seed, extra_features, store=store, names=val_names)
+        val = collect_oracle_pairs(val_instances, val_targets, node_budget, seed, extra_features, store=store,
+                                   names=val_names, jobs=jobs)
     first_pass = int(examples.pass_id.max()) + 1 if examples is not None and len(examples) else 0
     parts = [examples] if examples is not None else []
     ranknet, stats, models = None, [], []
     for p in range(passes):
         pid = first_pass + p
         mode = "oracle" if p == 0 else "mixed"
-        new_parts, objectives = [], []
+        new_parts, objectives, tasks = [], [], []
+        scorer = ranknet if mode == "mixed" else None
         for i, (build, target) in enumerate(zip(instances, targets)):
             sel_seed = seed * 100_003 + pid * 1009 + i
 
-            def solve(build=build, target=target, sel_seed=sel_seed):
-                sel = RankedNodesel(mode, ranknet=ranknet if mode == "mixed" else None, target=target, beta=beta,
+            def solve(build=build, target=target, sel_seed=sel_seed, i=i, pid=pid, mode=mode, scorer=scorer):
+                sel = RankedNodesel(mode, ranknet=scorer, target=target, beta=beta,
                                     seed=sel_seed, extra_features=extra_features)
                 res = solve_with_selector(build(), sel, node_budget, seed)
                 return sel.examples(pid, i), res.objective
 
-            ex, objective = _pairs(store, names, i, pid, solve, mode=mode, target=target, beta=beta,
-                                   selector_seed=sel_seed, seed=seed, node_budget=node_budget,
-                                   features=_features_id(extra_features),
-                                   model=ranknet.digest() if mode == "mixed" else None)
+            tasks.append((i, pid, solve, dict(mode=mode, target=target, beta=beta, selector_seed=sel_seed, seed=seed,
+                                              node_budget=node_budget, features=_features_id(extra_features),
+                                              model=scorer.digest() if scorer is not None else None)))
+        _prefill(store, names, jobs, tasks)
+        for i, pid_, solve, inputs in tasks:
+            ex, objective = _pairs(store, names, i, pid_, solve, **inputs)
             new_parts.append(ex)
             objectives.append(objective)
         parts.extend(new_parts)

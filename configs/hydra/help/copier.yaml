@@ -55,6 +55,7 @@ template: |
   env.scale=100-200|200-300|300-400|400-500 env.node_budget=INT env.rounds=INT
   env.label_time_limit=S env.best_time_limit=S env.sizes.<split>=INT exchange.to=worse|both
   graph_learner.demo_c=FLOAT (the demonstrations' weight) graph_learner.bc_steps=INT (round-0 BC steps)
+  solve_jobs=INT (a DAgger pass's SCIP solves at once; env=path_planning too; results do not change)
   env=path_planning (risk-aware path planning, Section 6.3):
   method=copier|single|retrospective|scip|scip_qcqp|scip_sum|gurobi
   env.maps=code|appendix|smoke env.waypoints=INT env.milp_node_budget=INT env.qcqp_node_budget=INT
