@@ -6,11 +6,12 @@ import signal
 import sys
 import threading
 
+from copier_run.console import say
+
 
 def _stop_while_importing(signum, frame) -> None:
     # Ctrl-C in copier-run's first half second, while Hydra and OmegaConf import: nothing is written yet
-    print(f"copier-run: interrupted ({signal.Signals(signum).name}) before the run started; nothing was written",
-          file=sys.stderr, flush=True)
+    say(f"copier-run: interrupted ({signal.Signals(signum).name}) before the run started; nothing was written", err=True)
     sys.exit(128 + signum)
 
 
@@ -99,8 +100,7 @@ def main(cfg: DictConfig) -> str:
     elsewhere = multirun and jobs_elsewhere(hc)
     if elsewhere and (outcomes_folder(hc) / STOP_FILE).exists():
         name = (outcomes_folder(hc) / STOP_FILE).read_text(encoding="utf-8").strip()
-        print(f"copier-run: not started: the sweep was stopped ({name}); rerun the same command to run it",
-              file=sys.stderr, flush=True)
+        say(f"copier-run: not started: the sweep was stopped ({name}); rerun the same command to run it", err=True)
         return JobFailed(128 + signal.Signals[name].value, stopped=True)
     try:
         plan = make_plan(cfg, list(hc.overrides.task))
@@ -109,7 +109,7 @@ def main(cfg: DictConfig) -> str:
         return run(plan, multirun=multirun)
     except RunError as exc:
         if multirun:  # one job's problem: say it, and let the sweep's other jobs run
-            print(f"copier-run: error: {exc}", file=sys.stderr, flush=True)
+            say(f"copier-run: error: {exc}", err=True)
             return JobFailed(exc.exit_code)  # counted by SweepOutcome: the sweep exits non-zero
         fail(str(exc), exc.exit_code)
     except Interrupted as exc:
@@ -118,7 +118,7 @@ def main(cfg: DictConfig) -> str:
         else:
             where = f"at iteration {exc.iteration}"
             then = f"resume from the checkpoint at iteration {exc.resume_from}" if exc.resume_from else "start it again (no checkpoint yet)"
-        print(f"copier-run: interrupted ({exc.name}) {where}; rerun the same command to {then}", file=sys.stderr, flush=True)
+        say(f"copier-run: interrupted ({exc.name}) {where}; rerun the same command to {then}", err=True)
         if elsewhere:  # the sweep's other running jobs, which the signal reached too, record where they stopped
             mark_stopped(outcomes_folder(hc), exc.signum)
             return JobFailed(exc.exit_code, stopped=True)
@@ -126,7 +126,7 @@ def main(cfg: DictConfig) -> str:
 
 
 def fail(message: str, code: int = 2) -> None:
-    print(f"copier-run: error: {message}", file=sys.stderr)
+    say(f"copier-run: error: {message}", err=True)
     sys.exit(code)
 
 
@@ -213,8 +213,8 @@ def _stop(signum, frame) -> None:
         # reached them too (Ctrl-C, a process group, Slurm), else they finish. A second signal kills.
         SWEEP["stopping"] = signum
         mark_stopped(SWEEP["folder"], signum)
-        print(f"copier-run: stopping ({signal.Signals(signum).name}): no new sweep job starts, the running ones "
-              "record where they stop; a second signal kills them", file=sys.stderr, flush=True)
+        say(f"copier-run: stopping ({signal.Signals(signum).name}): no new sweep job starts, the running ones "
+            "record where they stop; a second signal kills them", err=True)
         return
     raise Stopped(signum)
 
@@ -238,7 +238,7 @@ def entry() -> None:
             signal.signal(s, signal.SIG_IGN)
         where = ("outside a run's training; rerun the same command to finish (complete runs are skipped)"
                  if STARTED else "before the run started; nothing was written")
-        print(f"copier-run: interrupted ({exc}) {where}", file=sys.stderr, flush=True)
+        say(f"copier-run: interrupted ({exc}) {where}", err=True)
         sys.exit(128 + exc.signum)
     finally:
         for s, h in previous.items():
@@ -256,7 +256,7 @@ def _entry() -> None:
     from copier_run import precheck
 
     if sys.argv[1:] in (["--version"], ["-V"]):  # before Hydra, which would read it as an override
-        print(version())
+        say(version())
         return
 
     sys.argv[1:] = precheck.free_kwargs(sys.argv[1:])  # env.kwargs.g=9.81 as Hydra's ++env.kwargs.g=9.81
@@ -276,7 +276,7 @@ def _entry() -> None:
     main()
     failures = sweep_failures()
     if failures:
-        print(f"copier-run: {failures[0]}", file=sys.stderr)
+        say(f"copier-run: {failures[0]}", err=True)
         sys.exit(failures[1])
 
 

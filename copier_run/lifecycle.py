@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable
 
+from copier_run.console import say
 from copier_run.errors import ConfigError, RunError
 from copier_run.runlock import RunLock, RunLocked
 
@@ -35,7 +36,7 @@ def run_once(stem: Path, results_dir: str, inspect: Inspect, train: Callable[[An
     _, done = inspect(False)
     if done:
         if not quiet:
-            print(done)
+            say(done)
         return "complete"
     try:
         lock.acquire()
@@ -47,7 +48,7 @@ def run_once(stem: Path, results_dir: str, inspect: Inspect, train: Callable[[An
         decision, done = inspect(True)  # again, now that no one else can change the files
         if done:
             if not quiet:
-                print(done)
+                say(done)
             return "complete"
         return train(decision)
     finally:
@@ -57,6 +58,6 @@ def run_once(stem: Path, results_dir: str, inspect: Inspect, train: Callable[[An
 def busy(stem: Path, holder: str, multirun: bool, quiet: bool) -> str:
     if multirun:  # a re-launched sweep leaves runs in progress to their process
         if not quiet:
-            print(f"in use: {stem} is held by {holder}; skipping")
+            say(f"in use: {stem} is held by {holder}; skipping")
         return "busy"
     raise RunError(f"{stem.parent} is in use: {stem.name} is held by {holder}; wait for it or stop it")

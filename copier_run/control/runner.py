@@ -22,6 +22,7 @@ import torch as th
 from omegaconf import OmegaConf
 
 from copier_run.control import checkpoint, diagnostics, exchange, learners, tblog
+from copier_run.console import say
 from copier_run.control.envs import make_envs
 from copier_run.errors import ConfigError, DamagedError, RunError
 from copier_run.interrupt import Interrupted, Signals
@@ -67,7 +68,7 @@ class Progress:
             self.bar.set_postfix_str(f"steps {steps} {ret}")
             self.bar.update(1)
         elif not self.quiet and evaluated:
-            print(f"iter {it}/{n}  steps {steps}  {ret}  ({sps:.0f} steps/s)", flush=True)
+            say(f"iter {it}/{n}  steps {steps}  {ret}  ({sps:.0f} steps/s)")
 
     def close(self) -> None:
         if self.bar is not None:
@@ -329,7 +330,7 @@ def train(plan: Plan, decision: Decision) -> str:
             it, last_ckpt = start, start
             if decision.note and not cfg.quiet:
                 for line in decision.note.split("\n"):
-                    print(f"copier-run: {line}", flush=True)
+                    say(f"copier-run: {line}")
             with signals.critical():
                 with writing(p.csv):
                     apply(plan, decision)
@@ -347,7 +348,7 @@ def train(plan: Plan, decision: Decision) -> str:
             if not cfg.quiet:
                 how = (f"all {start} iterations are on disk; finishing" if start == plan.iterations
                        else f"resuming at iteration {start + 1}" if start else "starting")
-                print(f"copier-run: {how}; writing {p.csv}", flush=True)
+                say(f"copier-run: {how}; writing {p.csv}")
             progress = Progress(plan.iterations, start, cfg.quiet)
             t0 = time.perf_counter() - wall0
             try:
@@ -402,7 +403,7 @@ def train(plan: Plan, decision: Decision) -> str:
             raise WriteFailed(f"{exc}; every row and the final checkpoint are on disk: free space and rerun the "
                               "same command to finish it", exc.errno) from None
     if not cfg.quiet:
-        print(f"done: {total} env steps in {wall:.1f} s ({total / wall:.0f} steps/s); results in {p.csv}")
+        say(f"done: {total} env steps in {wall:.1f} s ({total / wall:.0f} steps/s); results in {p.csv}")
     return "done"
 
 
