@@ -15,3 +15,8 @@ def say(*parts: object, err: bool = False) -> None:
     stream = sys.stderr if err else sys.stdout
     stream.write(" ".join(map(str, parts)) + "\n")
     stream.flush()
+
+
+def teller(quiet: bool):
+    """A run's progress lines, "copier-run: ..." each, or nothing when the run is ``quiet``."""
+    return (lambda *parts: None) if quiet else (lambda *parts: say("copier-run:", *parts))

@@ -308,7 +308,7 @@ def label_all(plan: CombPlan) -> str:
     re-checked against its instance whenever it is read). A signal stops it between labels; the same
     command resumes with the labels already written."""
     problem, cfg = plan.problem, plan.cfg
-    say = (lambda *a: None) if cfg.quiet else (lambda *a: console.say("copier-run:", *a))
+    say = console.teller(cfg.quiet)
     tick = time.perf_counter()
     with Signals():
         try:
@@ -355,7 +355,7 @@ def finished(plan: CombPlan, meta_path: Path) -> bool:
     from copier_run.combinatorial import verify
 
     cfg = plan.cfg
-    say = (lambda *a: None) if cfg.quiet else (lambda *a: console.say("copier-run:", *a))
+    say = console.teller(cfg.quiet)
     verdict = verify.check(plan, json.loads(meta_path.read_text(encoding="utf-8")))
     if verdict.missing:
         names, _ = plan.problem.methods[cfg.method.value]
@@ -467,7 +467,7 @@ def _train(plan: CombPlan, csv_path: Path, cfg_path: Path, meta_path: Path, reso
                 "instances": str(plan.data), "attempts": attempts, **adopted}
         write_json(meta_path, meta)
         at.meta = meta
-    say = (lambda *a: None) if cfg.quiet else (lambda *a: console.say("copier-run:", *a))
+    say = console.teller(cfg.quiet)
     say(f"instances in {plan.data}; writing {csv_path}")
     method = cfg.method.value
     names, teach = problem.methods[method]
