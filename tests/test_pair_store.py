@@ -132,6 +132,64 @@ def test_a_damaged_entry_is_solved_again_to_the_same_pairs(split, counted, tmp_p
     same(first, again)
 
 
+@pytest.fixture
+def trainer(monkeypatch):
+    """Counts the rankers trained (``trainer.fits``); with ``trainer.elsewhere`` set, trains as on
+    another CPU: the same fit, but its first weight one float32 step away (another vector width sums
+    in another order and rounds the last bit otherwise)."""
+    import torch
+
+    from copier_run.combinatorial.ranknet import RankNet
+
+    real = RankNet.fit
+
+    class Trainer:
+        fits, elsewhere = 0, False
+
+    t = Trainer()
+
+    def fit(self, *a, **k):
+        hist = real(self, *a, **k)
+        t.fits += 1
+        if t.elsewhere:
+            with torch.no_grad():
+                w = self.net[0].weight
+                w[0, 0] = torch.nextafter(w[0, 0], torch.tensor(float("inf")))
+            self._sync_numpy()
+        return hist
+
+    monkeypatch.setattr(RankNet, "fit", fit)
+    return t
+
+
+def test_a_call_made_again_where_training_rounds_otherwise_reads_its_rankers_and_solves_nothing_again(
+        split, counted, tmp_path, trainer):
+    import shutil
+
+    first = call(split, PairStore(tmp_path / "a" / "ilp"))
+    assert trainer.fits == PASSES  # one ranker trained after each pass
+    trainer.elsewhere = True  # resumed from a clone on another machine
+    # the hazard the kept rankers remove: the same solves on disk without them, pass 0's ranker is
+    # trained again, its digest differs, and pass 1's three mixed solves are made again
+    shutil.copytree(tmp_path / "a" / "ilp", tmp_path / "b" / "ilp", ignore=shutil.ignore_patterns("fits"))
+    counted.n, trainer.fits = 0, 0
+    call(split, PairStore(tmp_path / "b" / "ilp"))
+    assert counted.n == 3 and trainer.fits == PASSES
+    # with them: both rankers read back, the very ones pass 1 was solved with, so nothing is made again
+    counted.n, trainer.fits = 0, 0
+    again = call(split, PairStore(tmp_path / "a" / "ilp"))
+    assert counted.n == 0 and trainer.fits == 0
+    same(first, again)
+    # a damaged ranker is trained again: on the machine that made it, to the same weights, so no solve
+    trainer.elsewhere = False
+    kept = sorted((tmp_path / "a" / "ilp" / "fits").glob("*.pt"))
+    assert len(kept) == PASSES
+    kept[0].write_bytes(kept[0].read_bytes()[:40])
+    counted.n, trainer.fits = 0, 0
+    same(first, call(split, PairStore(tmp_path / "a" / "ilp")))
+    assert counted.n == 0 and trainer.fits == 1
+
+
 def test_an_mvc_run_killed_outright_in_round_0s_dagger_resumes_at_the_solve_to_the_uninterrupted_csv(
         shared_runs, tmp_path, counted):
     """Killed (SystemExit, which no handler of the run catches, as SIGKILL) at its third SCIP solve, in

@@ -117,6 +117,9 @@ def test_a_run_whose_sibling_lost_its_pairs_reads_the_siblings_dagger_solves_and
               for p in copier.with_suffix(".dagger").glob("*/*.npz")
               if p.name.startswith(("labelled_", "val_"))}
     assert theirs  # the complete copier run kept its store, round 0's solves in it
+    rankers = {p.relative_to(copier.with_suffix(".dagger")): p.stat().st_mtime_ns
+               for p in copier.with_suffix(".dagger").glob("*/fits/*.pt")}
+    assert rankers  # and the rankers DAgger trained, round 0's among them
     ok(run_cli(tmp_path, *args, f"env.data_dir={r.cwd / 'data'}", "method=single", res=tmp_path / "res"))
     single = tmp_path / "res" / folder / "single" / "seed_0"
     assert "round_0_from" not in json.loads(single.with_suffix(".json").read_text())
@@ -124,6 +127,10 @@ def test_a_run_whose_sibling_lost_its_pairs_reads_the_siblings_dagger_solves_and
         mine = single.with_suffix(".dagger") / rel
         assert mine.read_bytes() == (copier.with_suffix(".dagger") / rel).read_bytes(), rel
         assert mine.stat().st_mtime_ns == mtime, rel  # borrowed and read, never made again here
+    for rel, mtime in rankers.items():  # every ranker borrowed, with the sibling's bytes and times
+        mine = single.with_suffix(".dagger") / rel
+        assert mine.read_bytes() == (copier.with_suffix(".dagger") / rel).read_bytes(), rel
+        assert mine.stat().st_mtime_ns == mtime, rel
     assert _rows(single) == _rows(_stem(reuse_runs, "path", "alone-single", "single"))
 
 

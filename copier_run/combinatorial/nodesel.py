@@ -465,6 +465,23 @@ def _pairs(store, names, i: int, pass_id: int, solve: Callable[[], tuple[PairExa
     return got
 
 
+def _fitted(store, ex: PairExamples, val: PairExamples | None, config) -> "RankNet":
+    """A RankNet trained on ``ex`` (early stopping on ``val``'s pairs), read from ``store`` when the
+    same pairs were trained on with the same settings before, kept there when trained now: the ranker
+    a resumed call reads back is the one its later solves were keyed by, on any machine (pair_store)."""
+    from .ranknet import RankNet
+
+    vg, vo = (val.good, val.other) if val is not None else (None, None)
+    path = store.fit_path(ex.good, ex.other, vg, vo, config) if store is not None else None
+    ranknet = store.get_fit(path) if path is not None else None
+    if ranknet is None:
+        ranknet = RankNet(ex.good.shape[1], config)
+        ranknet.fit(ex.good, ex.other, vg, vo)
+        if path is not None:
+            store.put_fit(path, ranknet)
+    return ranknet
+
+
 def _solve_into(store, path, solve) -> None:
     store.put(path, *solve())
 
@@ -547,14 +564,14 @@ def dagger(
     `val_examples`: the validation pairs of an earlier call (the oracle's pairs do not change, so a
     caller that trains every round collects them once instead of re-solving the validation set).
     `store` (a ``pair_store.PairStore``) with `names` and `val_names` (the instances' names) keeps
-    every solve's pairs, so a call killed part-way and made again solves only what it had not; with a
-    store, ``jobs`` > 1 makes a pass's solves (they are independent) that many at once (:func:`_prefill`).
+    every solve's pairs and every pass's ranker, so a call killed part-way and made again solves and
+    trains only what it had not; with a store, ``jobs`` > 1 makes a pass's solves (they are independent) that many at once (:func:`_prefill`).
     """
     if len(instances) != len(targets):
         raise ValueError(f"{len(instances)} instances but {len(targets)} targets")
     if passes < 1:
         raise ValueError(f"passes must be >= 1, got {passes}")
-    from .ranknet import RankNet, RankNetConfig
+    from .ranknet import RankNetConfig
 
     config = config or RankNetConfig(seed=seed)
     val = val_examples
@@ -592,11 +609,8 @@ def dagger(
         all_ex = PairExamples.concat(parts)
         if len(all_ex) == 0:  # only possible in the first pass: the pairs only grow
             return None
-        ranknet = RankNet(all_ex.good.shape[1], config)
-        if val is not None and len(val):
-            hist = ranknet.fit(all_ex.good, all_ex.other, val.good, val.other)
-        else:
-            hist = ranknet.fit(all_ex.good, all_ex.other)
+        ranknet = _fitted(store, all_ex, val if val is not None and len(val) else None, config)
+        hist = ranknet.history
         stats.append(
             {
                 "pass": pid,

@@ -14,6 +14,14 @@ ranker trained on other pairs) has another key and is made afresh. Each run has 
 which also copies the sibling's round-0 entries into this store. Compressed, a solve is a few KB
 (1540 pairs of a 327-vertex graph at 300 nodes: 4.2 KB), so a store is small enough to commit, with
 a run in progress and with a complete one (it stays, for the runs beside it).
+
+The rankers DAgger trains between passes are kept here too (``fits/``), keyed by a hash of their
+training pairs, validation pairs and settings. Training on the same pairs is deterministic on one
+machine but not across CPUs (another vector width rounds the sums differently), and a mixed pass's
+key holds its ranker's weights: a clone resumed on another machine would retrain a ranker that
+differs in the last bits, miss every later mixed solve and make them all again (at 400-500, every
+round's mixed pass, minutes of SCIP a solve). Read back, the ranker is the one the solves were made
+with, so its digest, and every key after it, is the same on any machine.
 """
 
 from __future__ import annotations
@@ -22,14 +30,19 @@ import hashlib
 import io
 import json
 import math
+import pickle
 import zipfile
+from dataclasses import asdict
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from copier_run.combinatorial.nodesel import PairExamples
 from copier_run.records import _atomic_write
+
+if TYPE_CHECKING:  # torch loads with the first ranker read, not with this module
+    from copier_run.combinatorial.ranknet import RankNet, RankNetConfig
 
 
 class PairStore:
@@ -66,3 +79,28 @@ class PairStore:
             raise
         if self.after_put is not None:
             self.after_put()
+
+    def fit_path(self, good: np.ndarray, other: np.ndarray, val_good: np.ndarray | None,
+                 val_other: np.ndarray | None, config: RankNetConfig) -> Path:
+        """Where the ranker trained on these pairs with ``config`` is kept: the arrays' bytes (their
+        order too: it fixes the minibatches) and the settings, hashed."""
+        h = hashlib.sha256(json.dumps(asdict(config), sort_keys=True, default=list).encode())
+        for a in (good, other, val_good, val_other):
+            a = np.ascontiguousarray(np.zeros((0, 0)) if a is None else a, dtype=np.float32)
+            h.update(repr(a.shape).encode())
+            h.update(a.tobytes())
+        return self.folder / "fits" / f"{h.hexdigest()[:20]}.pt"
+
+    def get_fit(self, path: Path) -> RankNet | None:
+        """The kept ranker, or None when that fit was not made (or its file is unreadable)."""
+        from copier_run.combinatorial.ranknet import RankNet
+
+        try:
+            return RankNet.load(path)
+        except (OSError, RuntimeError, EOFError, KeyError, ValueError, TypeError, pickle.UnpicklingError):
+            return None
+
+    def put_fit(self, path: Path, ranker: RankNet) -> None:
+        buf = io.BytesIO()
+        ranker.save(buf)
+        _atomic_write(path, buf.getvalue())  # whole or absent, as the solves' entries

@@ -205,7 +205,8 @@ class RankNet:
 
     # ---- persistence -----------------------------------------------------
     def save(self, path) -> None:
-        """torch.save of {state_dict, mean, std, n_features, config}."""
+        """torch.save of {state_dict, mean, std, n_features, config, history} (``path``: a file name
+        or a binary file object)."""
         cfg = asdict(self.config)
         cfg["hidden"] = list(cfg["hidden"])
         torch.save(
@@ -215,6 +216,7 @@ class RankNet:
                 "std": torch.from_numpy(self.std.copy()),
                 "n_features": self.n_features,
                 "config": cfg,
+                "history": asdict(self.history),
             },
             path,
         )
@@ -230,5 +232,6 @@ class RankNet:
         net.net.eval()
         net.mean = blob["mean"].numpy().astype(np.float32)
         net.std = blob["std"].numpy().astype(np.float32)
+        net.history = FitHistory(**blob.get("history", {}))  # absent in files saved before it was kept
         net._sync_numpy()
         return net

@@ -67,7 +67,8 @@ def borrow_solves(plan: CombPlan, views: list, names: list[str]) -> int:
 
     DAgger's pairs are not committed, so after a fresh clone a round 0 (adopted or made) has to be
     learned again from its solves: with a sibling's, that is minutes, not round 0's hour and more of
-    SCIP at 300-400. An entry's name is the hash of everything its solve depends on, so a borrowed
+    SCIP at 300-400. The sibling's kept rankers (``fits/``) are copied too, so that this run's mixed
+    passes are keyed by the rankers the sibling's were, on any machine (``pair_store``). An entry's name is the hash of everything its solve depends on, so a borrowed
     entry is read only where this run would have made the very same solve. Copied with its times
     (``copystat``), so a borrowed entry is told from one made here."""
     copied = 0
@@ -78,12 +79,18 @@ def borrow_solves(plan: CombPlan, views: list, names: list[str]) -> int:
             src = stem.with_suffix(".dagger") / v.name
             for name in names:
                 for f in src.glob(f"{name}.*.npz"):
-                    dst = v.store.folder / f.name
-                    if not dst.exists():
-                        _atomic_write(dst, f.read_bytes())  # whole or absent, as the store's own writes
-                        shutil.copystat(f, dst)
-                        copied += 1
+                    copied += _copy_new(f, v.store.folder / f.name)
+            for f in src.glob("fits/*.pt"):  # its rankers too: each is keyed by all it was trained on
+                _copy_new(f, v.store.folder / "fits" / f.name)
     return copied
+
+
+def _copy_new(src: Path, dst: Path) -> int:
+    if dst.exists():
+        return 0
+    _atomic_write(dst, src.read_bytes())  # whole or absent, as the store's own writes
+    shutil.copystat(src, dst)
+    return 1
 
 
 def adopt_round_0(plan: CombPlan, views: list, batch: list, meta: dict) -> str | None:
