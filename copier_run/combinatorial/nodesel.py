@@ -565,7 +565,8 @@ def dagger(
     caller that trains every round collects them once instead of re-solving the validation set).
     `store` (a ``pair_store.PairStore``) with `names` and `val_names` (the instances' names) keeps
     every solve's pairs and every pass's ranker, so a call killed part-way and made again solves and
-    trains only what it had not; with a store, ``jobs`` > 1 makes a pass's solves (they are independent) that many at once (:func:`_prefill`).
+    trains only what it had not; with a store, ``jobs`` > 1 makes a pass's solves (they are
+    independent) that many at once (:func:`_prefill`).
     """
     if len(instances) != len(targets):
         raise ValueError(f"{len(instances)} instances but {len(targets)} targets")

@@ -68,8 +68,9 @@ def borrow_solves(plan: CombPlan, views: list, names: list[str]) -> int:
     DAgger's pairs are not committed, so after a fresh clone a round 0 (adopted or made) has to be
     learned again from its solves: with a sibling's, that is minutes, not round 0's hour and more of
     SCIP at 300-400. The sibling's kept rankers (``fits/``) are copied too, so that this run's mixed
-    passes are keyed by the rankers the sibling's were, on any machine (``pair_store``). An entry's name is the hash of everything its solve depends on, so a borrowed
-    entry is read only where this run would have made the very same solve. Copied with its times
+    passes are keyed by the rankers the sibling's were, on any machine (``pair_store``). An entry's
+    name is the hash of everything its solve depends on, so a borrowed entry is read only where this
+    run would have made the very same solve. Copied with its times
     (``copystat``), so a borrowed entry is told from one made here."""
     copied = 0
     for stem in _siblings(plan, views):
