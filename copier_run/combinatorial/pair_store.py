@@ -72,11 +72,7 @@ class PairStore:
     def put(self, path: Path, ex: PairExamples, objective: float | None) -> None:
         buf = io.BytesIO()
         np.savez_compressed(buf, good=ex.good, other=ex.other, objective=np.float64("nan" if objective is None else objective))
-        try:  # written beside and renamed: a kill mid-write leaves a stray temporary file, never a bad entry
-            _atomic_write(path, buf.getvalue())
-        except OSError as exc:  # a write's error names no file: the run's one line (a full disk) names this one
-            exc.filename = exc.filename or str(path)
-            raise
+        _write(path, buf.getvalue())
         if self.after_put is not None:
             self.after_put()
 
@@ -103,4 +99,12 @@ class PairStore:
     def put_fit(self, path: Path, ranker: RankNet) -> None:
         buf = io.BytesIO()
         ranker.save(buf)
-        _atomic_write(path, buf.getvalue())  # whole or absent, as the solves' entries
+        _write(path, buf.getvalue())
+
+
+def _write(path: Path, data: bytes) -> None:
+    try:  # written beside and renamed: a kill mid-write leaves a stray temporary file, never a bad entry
+        _atomic_write(path, data)
+    except OSError as exc:  # a write's error names no file: the run's one line (a full disk) names this one
+        exc.filename = exc.filename or str(path)
+        raise
