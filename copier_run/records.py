@@ -238,27 +238,36 @@ def diff_configs(old: dict, new: dict, prefix: str = "") -> list[str]:
     return out
 
 
-def numerics_id() -> str:
+def numerics_id(cpuinfo: str | Path = "/proc/cpuinfo", detail: bool = True) -> str:
     """The machine kind a run's floats depend on beyond the code and the pinned packages: architecture,
-    CPU vendor and the widest vector instruction set torch, numpy and MKL dispatch to at run time
-    (``x86_64-GenuineIntel-avx512``, ``x86_64-AuthenticAMD-avx2``). The same code gives bit-identical
-    rows on the same kind; on another kind the last bits of float sums differ, an RL run drifts from
-    the first update and SCIP may end at another of equally good nodes (measured: docs/records.md)."""
-    vendor, flags = "unknown", set()
+    CPU vendor, the widest vector instruction set torch, numpy and MKL dispatch to at run time, and the
+    CPU's family and model (``x86_64-AuthenticAMD-avx512-family26-model2``). The same code gives
+    bit-identical rows on the same kind; on another kind the last bits of float sums differ, an RL run
+    drifts from the first update and SCIP may end at another of equally good nodes (measured:
+    docs/records.md). Family and model are there because two avx512 generations of one vendor were
+    measured to differ (AMD family 26 against the earlier avx512 kind); ``detail=False`` gives the id
+    without them, which is how the kinds measured before that were named."""
+    vendor, flags, cpu = "unknown", set(), {}
     try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
+        with open(cpuinfo, encoding="utf-8") as f:
             for line in f:
                 key, _, value = line.partition(":")
-                if key.strip() == "vendor_id":
+                key = key.strip()
+                if key == "vendor_id":
                     vendor = value.strip()
-                elif key.strip() == "flags":
+                elif key in ("cpu family", "model"):
+                    cpu[key] = value.strip()
+                elif key == "flags":
                     flags = set(value.split())
-                    break
+                    break  # the first processor's block says it all
     except OSError:
         pass
     isa = ("avx512" if {"avx512f", "avx512bw", "avx512vl", "avx512dq"} <= flags else
            "avx2" if {"avx2", "fma"} <= flags else "baseline")
-    return f"{platform.machine()}-{vendor}-{isa}"
+    kind = f"{platform.machine()}-{vendor}-{isa}"
+    if detail and "cpu family" in cpu and "model" in cpu:
+        kind += f"-family{cpu['cpu family']}-model{cpu['model']}"
+    return kind
 
 
 def metadata_dict() -> dict:

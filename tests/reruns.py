@@ -1,16 +1,18 @@
 """Which rows a committed run's re-run is compared with on this machine.
 
 The committed runs' rows are bit-for-bit what the code makes on the machine kind that ran them. On
-another kind (``copier_run.records.numerics_id``: CPU vendor and vector instruction set), the same
+another kind (``copier_run.records.numerics_id``: CPU vendor, vector instruction set, family and model), the same
 code and packages give other last bits of float sums: measured on x86_64-AuthenticAMD-avx2 against
 the committed control runs, KL and auxiliary loss differ from the first iteration at about 2e-7 of
 their value, and SCIP ends the MILP path baseline at another path (1.85584 against 1.85622 on
 test_000, at the same 500 nodes). A tolerance would also pass a small change of the code, so the
 comparison stays exact, against the rows that kind makes: ``results/reruns/<numerics id>/<the run's
-path under results>.csv`` when that kind's re-run is recorded there, else the run's own CSV.
+path under results>.csv`` when that kind's re-run is recorded there, else the same path under the id
+without family and model (the kinds recorded before the id had them: ``x86_64-AuthenticAMD-avx2``
+and the avx512 kind before AMD family 26), else the run's own CSV.
 
 Recording (``COPIER_RECORD_RERUNS=1 make test`` or pytest on the committed-run tests) writes this
-kind's file from the re-run the test makes. It is only right with code that still makes the
+kind's file (under the full id) from the re-run the test makes. It is only right with code that still makes the
 committed rows on their own kind (the tests passing there), and it is committed with a note of the
 commit it was recorded at.
 """
@@ -30,12 +32,27 @@ def recording() -> bool:
     return os.environ.get("COPIER_RECORD_RERUNS") == "1"
 
 
-def reference_path(stem: Path) -> Path:
-    from copier_run.records import numerics_id
-
+def _relative(stem: Path) -> Path:
     stem = Path(stem).resolve()
     rel = stem.relative_to(RESULTS) if stem.is_relative_to(RESULTS) else Path("outside", stem.name)  # another reproduction's
-    return RERUNS / numerics_id() / rel.with_suffix(".csv")
+    return rel.with_suffix(".csv")
+
+
+def record_path(stem: Path) -> Path:
+    """Where this machine kind's re-run rows of the run at ``stem`` are recorded (the full id)."""
+    from copier_run.records import numerics_id
+
+    return RERUNS / numerics_id() / _relative(stem)
+
+
+def reference_path(stem: Path) -> Path:
+    """This kind's recorded rows of the run at ``stem``: under the full id, else under the id without
+    family and model; the full id's path (absent) when neither is recorded."""
+    from copier_run.records import numerics_id
+
+    full = record_path(stem)
+    coarse = RERUNS / numerics_id(detail=False) / _relative(stem)
+    return full if full.exists() or not coarse.exists() else coarse
 
 
 def expected(stem: Path, committed: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
@@ -51,7 +68,7 @@ def expected(stem: Path, committed: pd.DataFrame, keys: list[str]) -> pd.DataFra
 
 def record(stem: Path, rows: pd.DataFrame, keys: list[str]) -> None:
     """Write (merge into) this machine kind's recorded re-run rows of the run at ``stem``."""
-    path = reference_path(stem)
+    path = record_path(stem)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists():
         old = pd.read_csv(path).set_index(keys)

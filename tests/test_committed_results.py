@@ -182,10 +182,10 @@ def test_committed_run_reproduces_its_first_iterations(name, tmp_path, monkeypat
         return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
 
     new = read_rows(plan.paths.csv)
-    reference = reruns.reference_path(stem)  # this machine kind's rows where they differ (tests/reruns.py)
     if reruns.recording():
-        reference.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(plan.paths.csv, reference)
+        reruns.record_path(stem).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(plan.paths.csv, reruns.record_path(stem))
+    reference = reruns.reference_path(stem)  # this machine kind's rows where they differ (tests/reruns.py)
     source = reference if reference.exists() else stem.with_suffix(".csv")
     old = [r for r in read_rows(source) if int(r["iteration"]) <= n]
     assert len(new) == len(old) == 2 * n

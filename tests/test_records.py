@@ -235,3 +235,56 @@ def test_truncate_with_rows_per_iteration_drops_duplicates_of_the_last_kept_iter
     p = write_csv(tmp_path, rows_for([1, 2, 2]))  # iteration 2's rows written twice
     truncate(p, 2, rows_per_iteration=2)
     assert [(int(r["iteration"]), r["view"]) for r in read_rows(p)] == [(1, "A"), (1, "B"), (2, "A"), (2, "B")]
+
+
+ZEN5_CPUINFO = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 26
+model\t\t: 2
+flags\t\t: fpu sse2 avx avx2 fma avx512f avx512dq avx512bw avx512vl
+processor\t: 1
+vendor_id\t: GenuineIntel
+cpu family\t: 6
+"""
+
+
+def test_numerics_id_names_vendor_isa_family_and_model(tmp_path):
+    import platform
+
+    from copier_run.records import numerics_id
+
+    (tmp_path / "zen5").write_text(ZEN5_CPUINFO)
+    # the first processor's block, read by hand from the text above
+    assert numerics_id(tmp_path / "zen5") == f"{platform.machine()}-AuthenticAMD-avx512-family26-model2"
+    assert numerics_id(tmp_path / "zen5", detail=False) == f"{platform.machine()}-AuthenticAMD-avx512"
+    (tmp_path / "avx2").write_text("vendor_id : GenuineIntel\ncpu family : 6\nmodel : 85\nflags : avx avx2 fma avx512f\n")
+    assert numerics_id(tmp_path / "avx2") == f"{platform.machine()}-GenuineIntel-avx2-family6-model85"
+    assert numerics_id(tmp_path / "absent") == f"{platform.machine()}-unknown-baseline"
+
+
+def test_reruns_prefer_the_full_kind_then_the_kind_without_family_and_model(tmp_path, monkeypatch):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import reruns
+
+    from copier_run import records
+
+    monkeypatch.setattr(reruns, "RESULTS", tmp_path / "results")
+    monkeypatch.setattr(reruns, "RERUNS", tmp_path / "results" / "reruns")
+    monkeypatch.setattr(records, "numerics_id", lambda detail=True: "k-v-avx512-family26-model2" if detail else "k-v-avx512")
+    stem = tmp_path / "results" / "control" / "run" / "seed_0"
+    full = tmp_path / "results/reruns/k-v-avx512-family26-model2/control/run/seed_0.csv"
+    coarse = tmp_path / "results/reruns/k-v-avx512/control/run/seed_0.csv"
+    committed = pd.DataFrame({"map": ["a", "b"], "objective": [1.0, 2.0]})
+    assert reruns.reference_path(stem) == full and not full.exists()
+    assert reruns.expected(stem, committed, ["map"]).equals(committed)
+    coarse.parent.mkdir(parents=True)
+    pd.DataFrame({"map": ["b"], "objective": [2.5]}).to_csv(coarse, index=False)
+    assert reruns.reference_path(stem) == coarse
+    assert reruns.expected(stem, committed, ["map"])["objective"].tolist() == [1.0, 2.5]
+    reruns.record(stem, pd.DataFrame({"map": ["a"], "objective": [0.5]}), ["map"])  # always under the full id
+    assert full.exists() and pd.read_csv(coarse)["objective"].tolist() == [2.5]
+    assert reruns.reference_path(stem) == full
+    assert reruns.expected(stem, committed, ["map"])["objective"].tolist() == [0.5, 2.0]
