@@ -99,7 +99,7 @@ eval_episodes: 10
 eval_every: 10
 checkpoint_every: 10
 torch_threads: 1
-solve_jobs: 1
+solve_jobs: 2
 results_dir: results
 overwrite: false
 quiet: false
