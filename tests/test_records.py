@@ -263,10 +263,9 @@ def test_numerics_id_names_vendor_isa_family_and_model(tmp_path):
 
 
 def test_reruns_prefer_the_full_kind_then_the_kind_without_family_and_model(tmp_path, monkeypatch):
-    import sys
     from pathlib import Path
 
-    sys.path.insert(0, str(Path(__file__).parent))
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))  # tests/reruns.py, without leaving sys.path changed
     import reruns
 
     from copier_run import records
